@@ -1,0 +1,1 @@
+"""Contact laws for spheres, one family per module; ``model`` composes them into kernels."""

@@ -1,0 +1,513 @@
+"""Compose the contact laws a scene needs into one specialised contact pass.
+
+``ContactSpec`` is the build key; ``build_contact_pass(spec)`` is a memoised closure factory
+(the pytreegrav pattern): model choices are Python constants captured by the nested kernels, so
+Numba removes every branch of a law the scene does not use (no per-contact switch on a model
+id, no history work without history, no ledger arithmetic with the ledger off). These
+closures are not cached on disk (see ``_config``); the leaf laws they call are.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numba import njit, prange
+
+from .._config import FASTMATH
+from .._math import cross3, rotate_rescale_tangent
+from .damping import viscous_coefficient
+from .normal import hertz_energy, hertz_force, hertz_tangent_stiffness
+from .tangential import coulomb_force, mindlin_stiffness, mindlin_update
+
+TANGENTIAL_MODELS = ("none", "coulomb", "mindlin")
+
+# columns of the pair-parameter table table[m_a, m_b, :]
+P_E, P_G, P_MU, P_MUR, P_DN, P_DT = range(6)
+N_PARAM = 6
+
+# per-contact history columns (Mindlin only): the spring force (3) and its stored work (1)
+H_FT = 0
+H_ET = 3
+MINDLIN_HISTORY = (("tangential_spring_force", 3, -1.0), ("tangential_spring_energy", 1, 1.0))
+
+# per-chunk cumulative ledger columns (contact-level dissipation)
+L_NORMAL_DAMPING, L_TANGENTIAL_DAMPING, L_FRICTION, L_SEPARATION = range(4)
+N_LEDGER = 4
+# per-chunk state columns (written on sample steps)
+S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_CONTACTS, S_WALL_CONTACTS, S_SLIDING, S_MAX_OVERLAP = range(6)
+N_STATE = 6
+# per-chunk per-step diagnostics: max overlap ratio and the pair that has it
+D_MAX_OVERLAP, D_I, D_J = range(3)
+N_DIAG = 3
+# per-wall accumulator columns: normal force (3), tangential force (3), stiffness, contacts
+W_FN, W_FT, W_K, W_NC = 0, 3, 6, 7
+N_WALLACC = 8
+# per-particle dissipation shares (energy maps)
+PP_NORMAL_DAMPING, PP_TANGENTIAL_DAMPING, PP_FRICTION, PP_ROLLING, PP_SEPARATION = range(5)
+N_PP = 5
+# per-contact record columns (frames)
+R_FN, R_FT, R_OVERLAP, R_SLIDING = 0, 1, 4, 5
+N_REC = 6
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """What the contact pass computes; hashable, the key of the kernel cache.
+
+    tangential : model between spheres, "none" | "coulomb" | "mindlin"
+    wall_tangential : model between spheres and walls ("none" when no wall has friction)
+    damping : any viscous damping (normal or tangential) in the scene
+    rolling : rolling friction present
+    ledger : accumulate the per-step work increments
+    particle_energy : accumulate per-particle dissipation shares (spatial energy maps)
+    parallel : compile the chunk loop with ``prange``
+    """
+
+    tangential: str = "mindlin"
+    wall_tangential: str = "mindlin"
+    damping: bool = True
+    rolling: bool = False
+    ledger: bool = True
+    particle_energy: bool = True
+    parallel: bool = False
+
+    def __post_init__(self):
+        for field, value in (("tangential", self.tangential), ("wall_tangential", self.wall_tangential)):
+            if value not in TANGENTIAL_MODELS:
+                raise ValueError(f"ContactSpec.{field} = {value!r}: expected one of {TANGENTIAL_MODELS}")
+        if self.particle_energy and not self.ledger:
+            raise ValueError("ContactSpec.particle_energy needs ledger=True")
+
+    @property
+    def history_width(self) -> int:
+        return 4 if "mindlin" in (self.tangential, self.wall_tangential) else 0
+
+    @property
+    def history_swap_sign(self) -> np.ndarray:
+        signs = []
+        if self.history_width:
+            for _name, size, sign in MINDLIN_HISTORY:
+                signs += [sign] * size
+        return np.array(signs, dtype=np.float64)
+
+    def canonical(self) -> str:
+        parts = ["normal=hertz",
+                 f"damping={'viscous' if self.damping else 'none'}",
+                 f"tangential={self.tangential}",
+                 f"wall_tangential={self.wall_tangential}",
+                 f"rolling={'constant_torque' if self.rolling else 'none'}",
+                 f"ledger={'on' if self.ledger else 'off'}",
+                 f"particle_energy={'on' if self.particle_energy else 'off'}"]
+        return " ".join(parts)
+
+
+@lru_cache(maxsize=None)
+def _make_interaction(tangential: str, damping: bool, ledger: bool):
+    """One contact's force law and work increments, specialised on its model choices."""
+    MINDLIN = tangential == "mindlin"
+    COULOMB = tangential == "coulomb"
+    DAMPING = damping
+    LEDGER = ledger
+
+    @njit(fastmath=FASTMATH, inline="always")
+    def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
+                 vhx, vhy, vhz, vpx, vpy, vpz, sx, sy, sz, dt):
+        """Forces of one contact and the work increments of the step that led to it.
+
+        n points from j to i; v_h is the relative velocity (i w.r.t. j) at the contact over
+        the last drift (the half-step velocity, so v_h dt is the relative displacement), v_p
+        the predicted velocity at the force time (used by the dashpots). s is the stored
+        Mindlin spring force. Returns
+        (fn, ftx, fty, ftz, new spring (3), fn_elastic,
+         d_normal_damping, d_tangential_damping, d_friction, d_spring_energy, sliding).
+        """
+        sqrt_ro = math.sqrt(r_eff * overlap)
+        fn_el = hertz_force(overlap, sqrt_ro, e_eff)
+        vn_p = vpx * nx + vpy * ny + vpz * nz
+        fn = fn_el
+        if DAMPING:
+            cn = viscous_coefficient(dn, m_eff, e_eff, sqrt_ro)
+            fn = fn_el - cn * vn_p
+            if fn < 0.0:
+                fn = 0.0
+        d_nd = 0.0
+        d_td = 0.0
+        d_fr = 0.0
+        d_se = 0.0
+        vn_h = vhx * nx + vhy * ny + vhz * nz
+        vthx = vhx - vn_h * nx
+        vthy = vhy - vn_h * ny
+        vthz = vhz - vn_h * nz
+        sqrt_rm = 0.0
+        if LEDGER and DAMPING:
+            # dashpot work by the midpoint rule: state at t - dt/2 from the half-step velocity
+            overlap_mid = overlap + 0.5 * dt * vn_h
+            if overlap_mid > 0.0 and dt > 0.0:
+                sqrt_rm = math.sqrt(r_eff * overlap_mid)
+                cn_m = viscous_coefficient(dn, m_eff, e_eff, sqrt_rm)
+                fd_m = -cn_m * vn_h
+                fel_m = hertz_force(overlap_mid, sqrt_rm, e_eff)
+                if fel_m + fd_m < 0.0:
+                    fd_m = -fel_m
+                d_nd = -fd_m * vn_h * dt
+        ftx = 0.0
+        fty = 0.0
+        ftz = 0.0
+        nsx = 0.0
+        nsy = 0.0
+        nsz = 0.0
+        sliding = False
+        if MINDLIN or COULOMB:
+            vtpx = vpx - vn_p * nx
+            vtpy = vpy - vn_p * ny
+            vtpz = vpz - vn_p * nz
+            ct = 0.0
+            if DAMPING:
+                ct = viscous_coefficient(dtf, m_eff, e_eff, sqrt_ro)
+            cap = mu * fn_el
+            if MINDLIN:
+                ox, oy, oz = rotate_rescale_tangent(sx, sy, sz, nx, ny, nz)
+                kt = mindlin_stiffness(sqrt_ro, g_eff)
+                dux = vthx * dt
+                duy = vthy * dt
+                duz = vthz * dt
+                nsx, nsy, nsz, slip_work, sliding = mindlin_update(ox, oy, oz, kt, dux, duy, duz, cap)
+                ftx = nsx - ct * vtpx
+                fty = nsy - ct * vtpy
+                ftz = nsz - ct * vtpz
+                if LEDGER:
+                    spring_work = -0.5 * ((ox + nsx) * dux + (oy + nsy) * duy + (oz + nsz) * duz)
+                    d_fr = slip_work
+                    d_se = spring_work - slip_work
+                    if DAMPING and sqrt_rm > 0.0:
+                        ct_m = viscous_coefficient(dtf, m_eff, e_eff, sqrt_rm)
+                        d_td = ct_m * (vthx * vthx + vthy * vthy + vthz * vthz) * dt
+            else:
+                ftx, fty, ftz, sliding = coulomb_force(vtpx, vtpy, vtpz, ct, cap)
+                if LEDGER and sqrt_rm > 0.0:
+                    overlap_mid = overlap + 0.5 * dt * vn_h
+                    vt_h = math.sqrt(vthx * vthx + vthy * vthy + vthz * vthz)
+                    ct_m = viscous_coefficient(dtf, m_eff, e_eff, sqrt_rm)
+                    cap_m = mu * hertz_force(overlap_mid, sqrt_rm, e_eff)
+                    viscous_m = ct_m * vt_h
+                    if viscous_m > cap_m:
+                        d_fr = cap_m * vt_h * dt
+                    else:
+                        d_td = viscous_m * vt_h * dt
+        return (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se, sliding)
+
+    return interact
+
+
+@lru_cache(maxsize=None)
+def build_contact_pass(spec: ContactSpec):
+    """The contact pass for ``spec``: forces, torques, wall loads and ledger increments.
+
+    Work is split into chunks of consecutive particles (``chunk_lo``/``chunk_hi``), each
+    accumulating into its own force arrays, so the pass runs in parallel without races and a
+    run is bitwise reproducible for a given number of chunks.
+    """
+    pp = _make_interaction(spec.tangential, spec.damping, spec.ledger)
+    pw = _make_interaction(spec.wall_tangential, spec.damping, spec.ledger)
+    PP_HIST = spec.tangential == "mindlin"
+    PW_HIST = spec.wall_tangential == "mindlin"
+    PP_TANG = spec.tangential != "none"
+    PW_TANG = spec.wall_tangential != "none"
+    ROLLING = spec.rolling
+    LEDGER = spec.ledger
+    PER_PARTICLE = spec.particle_energy
+
+    @njit(parallel=spec.parallel, fastmath=FASTMATH)
+    def contact_pass(position, velocity, velocity_pred, spin, spin_pred, radius, mass, material,
+                     row_start, pair_j, hist, touch, rec,
+                     wpair_i, wpair_w, n_wpairs, whist, wtouch, wrec,
+                     wall_center, wall_axis1, wall_axis2, wall_normal, wall_half, wall_velocity,
+                     wall_material, table, dt, sample, record,
+                     chunk_lo, chunk_hi, wchunk_lo, wchunk_hi,
+                     acc_force, acc_torque, acc_roll, acc_wall, ledger, state, diag, dissipation):
+        n_chunks = chunk_lo.shape[0]
+        n = position.shape[0]
+        n_wall = wall_center.shape[0]
+        for c in prange(n_chunks):
+            force = acc_force[c]
+            torque = acc_torque[c]
+            roll = acc_roll[c]
+            wacc = acc_wall[c]
+            for i in range(n):
+                for k in range(3):
+                    force[i, k] = 0.0
+                    torque[i, k] = 0.0
+                if ROLLING:
+                    roll[i] = 0.0
+            for w in range(n_wall):
+                for k in range(wacc.shape[1]):
+                    wacc[w, k] = 0.0
+            l_nd = 0.0
+            l_td = 0.0
+            l_fr = 0.0
+            l_sep = 0.0
+            s_en = 0.0
+            s_et = 0.0
+            n_cont = 0
+            n_wcont = 0
+            n_slide = 0
+            max_ov = 0.0
+            max_i = -1
+            max_j = -1
+            # ---------------------------------------------------------- sphere-sphere
+            for i in range(chunk_lo[c], chunk_hi[c]):
+                xi = position[i, 0]
+                yi = position[i, 1]
+                zi = position[i, 2]
+                ri = radius[i]
+                mi = material[i]
+                for p in range(row_start[i], row_start[i + 1]):
+                    j = pair_j[p]
+                    dx = xi - position[j, 0]
+                    dy = yi - position[j, 1]
+                    dz = zi - position[j, 2]
+                    rj = radius[j]
+                    sum_r = ri + rj
+                    dist2 = dx * dx + dy * dy + dz * dz
+                    if dist2 >= sum_r * sum_r:
+                        if PP_HIST:
+                            if touch[p]:
+                                if LEDGER:
+                                    l_sep += hist[p, H_ET]
+                                    if PER_PARTICLE:
+                                        dissipation[c, i, PP_SEPARATION] += 0.5 * hist[p, H_ET]
+                                        dissipation[c, j, PP_SEPARATION] += 0.5 * hist[p, H_ET]
+                                for k in range(4):
+                                    hist[p, k] = 0.0
+                                touch[p] = 0
+                        if record:
+                            rec[p, R_OVERLAP] = -1.0
+                        continue
+                    dist = math.sqrt(dist2)
+                    inv = 1.0 / dist
+                    nx = dx * inv
+                    ny = dy * inv
+                    nz = dz * inv
+                    overlap = sum_r - dist
+                    mj = material[j]
+                    r_eff = ri * rj / sum_r
+                    m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+                    # relative velocity at the contact: arms -R_i n (on i) and +R_j n (on j)
+                    cix, ciy, ciz = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
+                    cjx, cjy, cjz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], nx, ny, nz)
+                    vhx = velocity[i, 0] - velocity[j, 0] - ri * cix - rj * cjx
+                    vhy = velocity[i, 1] - velocity[j, 1] - ri * ciy - rj * cjy
+                    vhz = velocity[i, 2] - velocity[j, 2] - ri * ciz - rj * cjz
+                    cix, ciy, ciz = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
+                    cjx, cjy, cjz = cross3(spin_pred[j, 0], spin_pred[j, 1], spin_pred[j, 2], nx, ny, nz)
+                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ri * cix - rj * cjx
+                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ri * ciy - rj * cjy
+                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - ri * ciz - rj * cjz
+                    sx = 0.0
+                    sy = 0.0
+                    sz = 0.0
+                    if PP_HIST:
+                        sx = hist[p, 0]
+                        sy = hist[p, 1]
+                        sz = hist[p, 2]
+                    (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se,
+                     sliding) = pp(nx, ny, nz, overlap, r_eff, m_eff, table[mi, mj, P_E],
+                                   table[mi, mj, P_G], table[mi, mj, P_MU], table[mi, mj, P_DN],
+                                   table[mi, mj, P_DT], vhx, vhy, vhz, vpx, vpy, vpz,
+                                   sx, sy, sz, dt)
+                    if PP_HIST:
+                        hist[p, 0] = nsx
+                        hist[p, 1] = nsy
+                        hist[p, 2] = nsz
+                        touch[p] = 1
+                        if LEDGER:
+                            hist[p, H_ET] += d_se
+                    fx = fn * nx + ftx
+                    fy = fn * ny + fty
+                    fz = fn * nz + ftz
+                    force[i, 0] += fx
+                    force[i, 1] += fy
+                    force[i, 2] += fz
+                    force[j, 0] -= fx
+                    force[j, 1] -= fy
+                    force[j, 2] -= fz
+                    if PP_TANG:
+                        # torque on i: (-R_i n) x F_t; on j: (+R_j n) x (-F_t)
+                        qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
+                        torque[i, 0] -= ri * qx
+                        torque[i, 1] -= ri * qy
+                        torque[i, 2] -= ri * qz
+                        torque[j, 0] -= rj * qx
+                        torque[j, 1] -= rj * qy
+                        torque[j, 2] -= rj * qz
+                    if ROLLING:
+                        s = table[mi, mj, P_MUR] * fn_el
+                        roll[i] += s
+                        roll[j] += s
+                    if LEDGER:
+                        l_nd += d_nd
+                        l_td += d_td
+                        l_fr += d_fr
+                        if PER_PARTICLE:
+                            dissipation[c, i, 0] += 0.5 * d_nd
+                            dissipation[c, j, 0] += 0.5 * d_nd
+                            dissipation[c, i, 1] += 0.5 * d_td
+                            dissipation[c, j, 1] += 0.5 * d_td
+                            dissipation[c, i, 2] += 0.5 * d_fr
+                            dissipation[c, j, 2] += 0.5 * d_fr
+                    ratio = overlap / (ri if ri < rj else rj)
+                    if not (ratio <= max_ov):
+                        max_ov = ratio
+                        max_i = i
+                        max_j = j
+                    if sample:
+                        n_cont += 1
+                        if sliding:
+                            n_slide += 1
+                        s_en += hertz_energy(overlap, math.sqrt(r_eff * overlap), table[mi, mj, P_E])
+                        if PP_HIST:
+                            s_et += hist[p, H_ET]
+                    if record:
+                        rec[p, R_FN] = fn
+                        rec[p, R_FT] = ftx
+                        rec[p, R_FT + 1] = fty
+                        rec[p, R_FT + 2] = ftz
+                        rec[p, R_OVERLAP] = overlap
+                        rec[p, R_SLIDING] = 1.0 if sliding else 0.0
+            # ---------------------------------------------------------- sphere-wall
+            for q in range(wchunk_lo[c], wchunk_hi[c]):
+                i = wpair_i[q]
+                w = wpair_w[q]
+                ri = radius[i]
+                # nearest point of the rectangle (clamped to its edges)
+                rx = position[i, 0] - wall_center[w, 0]
+                ry = position[i, 1] - wall_center[w, 1]
+                rz = position[i, 2] - wall_center[w, 2]
+                h = rx * wall_normal[w, 0] + ry * wall_normal[w, 1] + rz * wall_normal[w, 2]
+                s1 = rx * wall_axis1[w, 0] + ry * wall_axis1[w, 1] + rz * wall_axis1[w, 2]
+                s2 = rx * wall_axis2[w, 0] + ry * wall_axis2[w, 1] + rz * wall_axis2[w, 2]
+                s1 = min(max(s1, -wall_half[w, 0]), wall_half[w, 0])
+                s2 = min(max(s2, -wall_half[w, 1]), wall_half[w, 1])
+                dx = rx - s1 * wall_axis1[w, 0] - s2 * wall_axis2[w, 0]
+                dy = ry - s1 * wall_axis1[w, 1] - s2 * wall_axis2[w, 1]
+                dz = rz - s1 * wall_axis1[w, 2] - s2 * wall_axis2[w, 2]
+                dist2 = dx * dx + dy * dy + dz * dz
+                if h <= 0.0 or dist2 >= ri * ri:
+                    if PW_HIST:
+                        if wtouch[q]:
+                            if LEDGER:
+                                l_sep += whist[q, H_ET]
+                                if PER_PARTICLE:
+                                    dissipation[c, i, PP_SEPARATION] += whist[q, H_ET]
+                            for k in range(4):
+                                whist[q, k] = 0.0
+                            wtouch[q] = 0
+                    if record:
+                        wrec[q, R_OVERLAP] = -1.0
+                    continue
+                dist = math.sqrt(dist2)
+                if dist > 0.0:
+                    inv = 1.0 / dist
+                    nx = dx * inv
+                    ny = dy * inv
+                    nz = dz * inv
+                else:
+                    nx = wall_normal[w, 0]
+                    ny = wall_normal[w, 1]
+                    nz = wall_normal[w, 2]
+                overlap = ri - dist
+                mi = material[i]
+                mw = wall_material[w]
+                cix, ciy, ciz = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
+                vhx = velocity[i, 0] - ri * cix - wall_velocity[w, 0]
+                vhy = velocity[i, 1] - ri * ciy - wall_velocity[w, 1]
+                vhz = velocity[i, 2] - ri * ciz - wall_velocity[w, 2]
+                cix, ciy, ciz = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
+                vpx = velocity_pred[i, 0] - ri * cix - wall_velocity[w, 0]
+                vpy = velocity_pred[i, 1] - ri * ciy - wall_velocity[w, 1]
+                vpz = velocity_pred[i, 2] - ri * ciz - wall_velocity[w, 2]
+                sx = 0.0
+                sy = 0.0
+                sz = 0.0
+                if PW_HIST:
+                    sx = whist[q, 0]
+                    sy = whist[q, 1]
+                    sz = whist[q, 2]
+                (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se,
+                 sliding) = pw(nx, ny, nz, overlap, ri, mass[i], table[mi, mw, P_E],
+                               table[mi, mw, P_G], table[mi, mw, P_MU], table[mi, mw, P_DN],
+                               table[mi, mw, P_DT], vhx, vhy, vhz, vpx, vpy, vpz, sx, sy, sz, dt)
+                if PW_HIST:
+                    whist[q, 0] = nsx
+                    whist[q, 1] = nsy
+                    whist[q, 2] = nsz
+                    wtouch[q] = 1
+                    if LEDGER:
+                        whist[q, H_ET] += d_se
+                fx = fn * nx + ftx
+                fy = fn * ny + fty
+                fz = fn * nz + ftz
+                force[i, 0] += fx
+                force[i, 1] += fy
+                force[i, 2] += fz
+                wacc[w, W_FN] += fn * nx
+                wacc[w, W_FN + 1] += fn * ny
+                wacc[w, W_FN + 2] += fn * nz
+                wacc[w, W_FT] += ftx
+                wacc[w, W_FT + 1] += fty
+                wacc[w, W_FT + 2] += ftz
+                wacc[w, W_K] += hertz_tangent_stiffness(math.sqrt(ri * overlap), table[mi, mw, P_E])
+                wacc[w, W_NC] += 1.0
+                if PW_TANG:
+                    qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
+                    torque[i, 0] -= ri * qx
+                    torque[i, 1] -= ri * qy
+                    torque[i, 2] -= ri * qz
+                if ROLLING:
+                    roll[i] += table[mi, mw, P_MUR] * fn_el
+                if LEDGER:
+                    l_nd += d_nd
+                    l_td += d_td
+                    l_fr += d_fr
+                    if PER_PARTICLE:
+                        dissipation[c, i, 0] += d_nd
+                        dissipation[c, i, 1] += d_td
+                        dissipation[c, i, 2] += d_fr
+                ratio = overlap / ri
+                if not (ratio <= max_ov):
+                    max_ov = ratio
+                    max_i = i
+                    max_j = -1 - w
+                if sample:
+                    n_wcont += 1
+                    if sliding:
+                        n_slide += 1
+                    s_en += hertz_energy(overlap, math.sqrt(ri * overlap), table[mi, mw, P_E])
+                    if PW_HIST:
+                        s_et += whist[q, H_ET]
+                if record:
+                    wrec[q, R_FN] = fn
+                    wrec[q, R_FT] = ftx
+                    wrec[q, R_FT + 1] = fty
+                    wrec[q, R_FT + 2] = ftz
+                    wrec[q, R_OVERLAP] = overlap
+                    wrec[q, R_SLIDING] = 1.0 if sliding else 0.0
+            if LEDGER:
+                ledger[c, L_NORMAL_DAMPING] += l_nd
+                ledger[c, L_TANGENTIAL_DAMPING] += l_td
+                ledger[c, L_FRICTION] += l_fr
+                ledger[c, L_SEPARATION] += l_sep
+            if sample:
+                state[c, S_ELASTIC_NORMAL] = s_en
+                state[c, S_ELASTIC_TANGENTIAL] = s_et
+                state[c, S_CONTACTS] = n_cont
+                state[c, S_WALL_CONTACTS] = n_wcont
+                state[c, S_SLIDING] = n_slide
+                state[c, S_MAX_OVERLAP] = max_ov
+            diag[c, D_MAX_OVERLAP] = max_ov
+            diag[c, D_I] = max_i
+            diag[c, D_J] = max_j
+
+    return contact_pass

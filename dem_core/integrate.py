@@ -1,0 +1,186 @@
+"""Second-order explicit time integration and the time step.
+
+Velocity Verlet in kick-drift-kick form (Swope et al. 1982):
+
+    v(n+1/2) = v(n) + dt/2 a(n);  x(n+1) = x(n) + dt v(n+1/2);  forces at x(n+1);
+    v(n+1)   = v(n+1/2) + dt/2 a(n+1)
+
+Velocity-dependent forces at t(n+1) need v(n+1), which the scheme knows only after the forces.
+They use the predictor v_pred = v(n+1/2) + dt/2 a(n) = v(n+1) + O(dt^2), which keeps the scheme
+second order with damping (a lagged v(n+1/2) would make it first order). The relative
+displacement of a contact over a step is exactly v(n+1/2) dt, so the tangential springs are
+incremented with v(n+1/2).
+
+Time step: dt = C * min_i T_R,i with the Rayleigh time T_R = pi R sqrt(rho/G)/(0.1631 nu + 0.8766)
+(``materials.rayleigh_time``). The paper's dt <= C min sqrt(m/Kn) is not a time for Hertz
+contacts (Kn has units N/m^1.5); the Rayleigh time is the usual dimensionally sound choice
+(Thornton; Li, Xu & Thornton 2005; EDEM and PFC use it), it depends on the material and size
+only, and it bounds the period of the stiffest contact mode in dense packings at moderate
+loads. C = 1 is the accepted upper limit of stability; grainlab refuses C > 1.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._config import LEAF
+from .contact.rolling import rolling_projection
+
+COURANT_LIMIT = 1.0
+_PAR = dict(LEAF, parallel=True)
+
+
+@njit(**_PAR)
+def opening_kick_drift(position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                       roll_torque, inv_mass, inv_inertia, gravity, dt, ref_position,
+                       chunk_lo, chunk_hi, partial):
+    """v += dt/2 a; x += dt v; v_pred = v + dt/2 a (and the same for spins).
+
+    ``partial[c]`` receives the largest squared displacement since the last neighbour build in
+    chunk c (the Verlet-list validity test).
+    """
+    half = 0.5 * dt
+    for c in prange(chunk_lo.shape[0]):
+        worst = 0.0
+        for i in range(chunk_lo[c], chunk_hi[c]):
+            im = inv_mass[i]
+            ii = inv_inertia[i]
+            d2 = 0.0
+            for k in range(3):
+                a = force[i, k] * im + gravity[k]
+                v = velocity[i, k] + half * a
+                velocity[i, k] = v
+                x = position[i, k] + dt * v
+                position[i, k] = x
+                velocity_pred[i, k] = v + half * a
+                alpha = (torque[i, k] + roll_torque[i, k]) * ii
+                w = spin[i, k] + half * alpha
+                spin[i, k] = w
+                spin_pred[i, k] = w + half * alpha
+                d = x - ref_position[i, k]
+                d2 += d * d
+            if not (d2 <= worst):
+                worst = d2
+        partial[c] = worst
+
+
+@njit(**_PAR)
+def closing_kick(position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
+                 inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
+                 chunk_lo, chunk_hi, partial, dissipation):
+    """v(n+1) = v(n+1/2) + dt/2 a(n+1); rolling friction; sums for the ledger.
+
+    Rolling friction acts as a projection of the full-step spin omega(n+1/2) + dt T/I (see
+    ``contact.rolling``); the torque that projection implies is ``roll_torque``, used in both
+    half kicks around t(n+1). Its work over [t(n), t(n+1)] is the trapezoid
+    -1/2 (M(n) + M(n+1)) . omega(n+1/2) dt, consistent with the kinetic energy at whole steps.
+
+    ``partial[c]`` receives [E_kt, E_kr, -sum m g.x, rolling dissipation, max speed^2, argmax].
+    On the ``initial`` call (t = 0, no step taken yet) velocities are left as they are.
+    """
+    half = 0.5 * dt
+    for c in prange(chunk_lo.shape[0]):
+        ekt = 0.0
+        ekr = 0.0
+        epot = 0.0
+        d_roll = 0.0
+        vmax2 = 0.0
+        imax = -1
+        for i in range(chunk_lo[c], chunk_hi[c]):
+            im = inv_mass[i]
+            ii = inv_inertia[i]
+            if rolling:
+                wtx = spin[i, 0] + dt * torque[i, 0] * ii
+                wty = spin[i, 1] + dt * torque[i, 1] * ii
+                wtz = spin[i, 2] + dt * torque[i, 2] * ii
+                _, _, _, mx, my, mz = rolling_projection(wtx, wty, wtz, roll_strength[i],
+                                                         inertia[i], dt)
+                if not initial:
+                    d = -0.5 * ((roll_torque[i, 0] + mx) * spin[i, 0]
+                                + (roll_torque[i, 1] + my) * spin[i, 1]
+                                + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
+                    d_roll += d
+                    dissipation[0, i, 3] += d
+                roll_torque[i, 0] = mx
+                roll_torque[i, 1] = my
+                roll_torque[i, 2] = mz
+            if not initial:
+                for k in range(3):
+                    velocity[i, k] += half * (force[i, k] * im + gravity[k])
+                    spin[i, k] += half * (torque[i, k] + roll_torque[i, k]) * ii
+            v2 = velocity[i, 0] ** 2 + velocity[i, 1] ** 2 + velocity[i, 2] ** 2
+            if not (v2 <= vmax2):
+                vmax2 = v2
+                imax = i
+            if sample:
+                ekt += 0.5 * mass[i] * v2
+                ekr += 0.5 * inertia[i] * (spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2)
+                epot -= mass[i] * (gravity[0] * position[i, 0] + gravity[1] * position[i, 1]
+                                   + gravity[2] * position[i, 2])
+        partial[c, 0] = ekt
+        partial[c, 1] = ekr
+        partial[c, 2] = epot
+        partial[c, 3] = d_roll
+        partial[c, 4] = vmax2
+        partial[c, 5] = imax
+
+
+@njit(**_PAR)
+def reduce_chunks(acc_force, acc_torque, acc_roll, rolling):
+    """Sum the per-chunk private accumulators into chunk 0, in chunk order (deterministic)."""
+    n_chunks = acc_force.shape[0]
+    n = acc_force.shape[1]
+    for i in prange(n):
+        for c in range(1, n_chunks):
+            for k in range(3):
+                acc_force[0, i, k] += acc_force[c, i, k]
+                acc_torque[0, i, k] += acc_torque[c, i, k]
+            if rolling:
+                acc_roll[0, i] += acc_roll[c, i]
+
+
+@njit(**LEAF)
+def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_force, wall_stiffness,
+                     wall_target, wall_relax, wall_max_speed, dt):
+    """Velocity of each servo wall for the next drift, from the loads at the current step.
+
+    The wall moves along its normal n (into the sample) to bring the compressive load
+    F_c = F_(wall->particles) . n to the target: v = alpha (F_target - F_c) / (k dt), where k is
+    the summed normal stiffness of its current contacts (PFC's servo with an adaptive gain) and
+    alpha the relaxation per step; the speed is capped at ``wall_max_speed``.
+    """
+    for w in range(wall_mode.shape[0]):
+        if wall_mode[w] != 2:
+            continue
+        load = (wall_force[w, 0] * wall_normal[w, 0] + wall_force[w, 1] * wall_normal[w, 1]
+                + wall_force[w, 2] * wall_normal[w, 2])
+        err = wall_target[w] - load
+        vmax = wall_max_speed[w]
+        if wall_stiffness[w] > 0.0:
+            speed = wall_relax[w] * err / (wall_stiffness[w] * dt)
+        else:
+            speed = vmax if err > 0.0 else -vmax
+        if speed > vmax:
+            speed = vmax
+        elif speed < -vmax:
+            speed = -vmax
+        for k in range(3):
+            wall_velocity[w, k] = speed * wall_normal[w, k]
+
+
+def check_courant(courant: float) -> None:
+    from .errors import SceneError
+
+    if not (isinstance(courant, (int, float)) and math.isfinite(courant) and courant > 0):
+        raise SceneError(f"simulation.courant = {courant!r}: must be a positive number")
+    if courant > COURANT_LIMIT:
+        raise SceneError(
+            f"simulation.courant = {courant!r} exceeds the stability limit {COURANT_LIMIT}: "
+            "the time step may not exceed the Rayleigh time of the smallest particle")
+
+
+def rayleigh_times(radius: np.ndarray, density: np.ndarray, shear_modulus: np.ndarray,
+                   poisson: np.ndarray) -> np.ndarray:
+    return math.pi * radius * np.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)

@@ -1,0 +1,53 @@
+"""The closed list of energy-ledger terms (physics.md section 7).
+
+Two kinds of term: ``state`` terms are recomputed from the state at each sample (kinetic from
+velocities, normal elastic from overlaps as 2/5 Kn delta^(5/2), potential from heights;
+tangential elastic is the stored spring work of the current contacts, since the incremental
+Mindlin spring has no state function), ``dissipation`` and ``work`` terms are cumulative and
+only ever incremented. Closure:
+
+    W_b = d(E_kt + E_kr + E_p + E_n + E_t) + D_n + D_t + D_f + D_sep + D_r + R
+
+``dissipated_contact_separation`` is the tangential spring work a Mindlin contact still holds
+when it separates (bounded by (mu F_n)^2 / Kt, so it vanishes as F_n -> 0; kept apart so that
+nothing is hidden). The paper's rotation energy E_M is a transfer inside the tangential work
+and is not a term of the ledger.
+"""
+STATE = ("kinetic_translational", "kinetic_rotational", "potential_gravity",
+         "elastic_normal", "elastic_tangential")
+DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
+               "dissipated_sliding_friction", "dissipated_contact_separation",
+               "dissipated_rolling_friction")
+WORK = ("work_boundary",)
+TERMS = STATE + DISSIPATION + WORK
+KIND = {**{t: "state" for t in STATE}, **{t: "dissipation" for t in DISSIPATION},
+        **{t: "work" for t in WORK}}
+
+LONG_NAME = {
+    "kinetic_translational": "translational kinetic energy of the particles, sum 1/2 m v^2",
+    "kinetic_rotational": "rotational kinetic energy of the particles, sum 1/2 I w^2",
+    "potential_gravity": "gravitational potential energy, -sum m g.(x - x_ref)",
+    "elastic_normal": "normal elastic energy of the contacts, sum 2/5 Kn delta^(5/2)",
+    "elastic_tangential": "tangential elastic energy stored in the contact springs",
+    "dissipated_normal_damping": "energy dissipated by normal viscous damping (cumulative)",
+    "dissipated_tangential_damping": "energy dissipated by tangential viscous damping (cumulative)",
+    "dissipated_sliding_friction": "energy dissipated by Coulomb sliding friction (cumulative)",
+    "dissipated_contact_separation": "tangential spring energy released when contacts separate (cumulative)",
+    "dissipated_rolling_friction": "energy dissipated by rolling friction (cumulative)",
+    "work_boundary": "work done by all walls on the particles (cumulative)",
+}
+
+# per-particle dissipation columns (solver order) -> term
+PARTICLE_DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
+                        "dissipated_sliding_friction", "dissipated_rolling_friction",
+                        "dissipated_contact_separation")
+
+
+def closure(values: dict, initial: dict) -> tuple:
+    """(R, |R| / max(|W_b|, D, E_state(0))) for dicts of term values."""
+    d_state = sum(values[k] - initial[k] for k in STATE)
+    d_diss = sum(values[k] - initial[k] for k in DISSIPATION)
+    work = values["work_boundary"] - initial["work_boundary"]
+    residual = work - d_state - d_diss
+    e0 = sum(abs(initial[k]) for k in STATE if k != "potential_gravity")
+    return residual, abs(residual) / max(abs(work), d_diss, e0, 1e-300)

@@ -1,0 +1,254 @@
+"""O(N) contact detection: a cell list, a half Verlet list with skin, spatial reordering.
+
+The Verlet list holds every pair (i < j) closer than R_i + R_j + skin, as a CSR table
+(``row_start[i] .. row_start[i+1]`` index ``pair_j``). It stays valid while no two spheres can
+have closed the skin, i.e. until the largest displacement since the build exceeds skin / 2
+(or, for a wall, until a particle and the wall together moved more than the skin). At each
+rebuild the particles are renumbered in cell order (a lexicographic space-filling order) so that
+neighbours sit together in memory, and the per-contact history is carried over by pair key.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._config import LEAF
+
+_PAR = dict(LEAF, parallel=True)
+
+
+@njit(**LEAF)
+def grid_for(position, cell_size, max_cells):
+    """Origin, cell size and dimensions of a grid covering all particles.
+
+    The cell size grows if the box would need more than ``max_cells`` cells (a dilute gas in a
+    large box), so memory stays O(N).
+    """
+    n = position.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for k in range(3):
+        lo[k] = position[0, k]
+        hi[k] = position[0, k]
+    for i in range(1, n):
+        for k in range(3):
+            v = position[i, k]
+            if v < lo[k]:
+                lo[k] = v
+            if v > hi[k]:
+                hi[k] = v
+    size = cell_size
+    dims = np.empty(3, np.int64)
+    while True:
+        total = 1
+        for k in range(3):
+            dims[k] = int((hi[k] - lo[k]) / size) + 1
+            total *= dims[k]
+        if total <= max_cells:
+            break
+        size *= 1.25
+    return lo, size, dims
+
+
+@njit(**LEAF)
+def cell_order(position, lo, size, dims):
+    """Counting sort of particles by cell. Returns (order, cell_start) with order[new] = old."""
+    n = position.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    cell = np.empty(n, np.int64)
+    count = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        ix = min(int((position[i, 0] - lo[0]) / size), dims[0] - 1)
+        iy = min(int((position[i, 1] - lo[1]) / size), dims[1] - 1)
+        iz = min(int((position[i, 2] - lo[2]) / size), dims[2] - 1)
+        c = (ix * dims[1] + iy) * dims[2] + iz
+        cell[i] = c
+        count[c + 1] += 1
+    for c in range(ncell):
+        count[c + 1] += count[c]
+    cell_start = count.copy()
+    fill = count[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return order, cell_start
+
+
+@njit(**_PAR)
+def count_pairs(position, radius, skin, lo, size, dims, cell_start, row_count):
+    """Number of Verlet partners j > i of each particle (particles already in cell order)."""
+    n = position.shape[0]
+    for i in prange(n):
+        row_count[i] = _scan_row(i, position, radius, skin, lo, size, dims, cell_start,
+                                 row_count, 0, False)
+
+
+@njit(**_PAR)
+def fill_pairs(position, radius, skin, lo, size, dims, cell_start, row_start, pair_j):
+    n = position.shape[0]
+    for i in prange(n):
+        _scan_row(i, position, radius, skin, lo, size, dims, cell_start, pair_j, row_start[i], True)
+
+
+@njit(**LEAF)
+def _scan_row(i, position, radius, skin, lo, size, dims, cell_start, out, offset, write):
+    xi = position[i, 0]
+    yi = position[i, 1]
+    zi = position[i, 2]
+    ri = radius[i]
+    ix = min(int((xi - lo[0]) / size), dims[0] - 1)
+    iy = min(int((yi - lo[1]) / size), dims[1] - 1)
+    iz = min(int((zi - lo[2]) / size), dims[2] - 1)
+    k = 0
+    for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
+        for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
+            base = (cx * dims[1] + cy) * dims[2]
+            for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
+                c = base + cz
+                for j in range(cell_start[c], cell_start[c + 1]):
+                    if j <= i:
+                        continue
+                    dx = position[j, 0] - xi
+                    dy = position[j, 1] - yi
+                    dz = position[j, 2] - zi
+                    cut = ri + radius[j] + skin
+                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                        if write:
+                            out[offset + k] = j
+                        k += 1
+    if write:
+        # sort the row so that searches and memory access go in order
+        row = out[offset:offset + k]
+        row.sort()
+    return k
+
+
+@njit(**LEAF)
+def wall_distance(px, py, pz, center, axis1, axis2, normal, half1, half2):
+    """Distance from a point to a finite rectangle and the unit vector from its nearest point.
+
+    Returns (distance, ux, uy, uz, height) where height is the signed distance to the wall plane
+    (positive on the sample side). The nearest point is clamped to the rectangle, so spheres
+    beyond an edge touch the edge (the rim of a frame) and never the plane past it.
+    """
+    rx = px - center[0]
+    ry = py - center[1]
+    rz = pz - center[2]
+    h = rx * normal[0] + ry * normal[1] + rz * normal[2]
+    s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
+    s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
+    if s1 > half1:
+        s1 = half1
+    elif s1 < -half1:
+        s1 = -half1
+    if s2 > half2:
+        s2 = half2
+    elif s2 < -half2:
+        s2 = -half2
+    dx = rx - s1 * axis1[0] - s2 * axis2[0]
+    dy = ry - s1 * axis1[1] - s2 * axis2[1]
+    dz = rz - s1 * axis1[2] - s2 * axis2[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d > 0.0:
+        return d, dx / d, dy / d, dz / d, h
+    return 0.0, normal[0], normal[1], normal[2], h
+
+
+@njit(**LEAF)
+def build_wall_pairs(position, radius, skin, wall_center, wall_axis1, wall_axis2, wall_normal,
+                     wall_half, wpair_i, wpair_w, count_only):
+    """Particle-wall candidates: the sphere centre in front of the wall and within R + skin."""
+    n = position.shape[0]
+    nw = wall_center.shape[0]
+    k = 0
+    for i in range(n):
+        for w in range(nw):
+            d, _, _, _, h = wall_distance(position[i, 0], position[i, 1], position[i, 2],
+                                          wall_center[w], wall_axis1[w], wall_axis2[w],
+                                          wall_normal[w], wall_half[w, 0], wall_half[w, 1])
+            if h > -skin and d < radius[i] + skin:
+                if not count_only:
+                    wpair_i[k] = i
+                    wpair_w[k] = w
+                k += 1
+    return k
+
+
+@njit(**LEAF)
+def transfer_pair_history(order, old_row_start, old_pair_j, old_hist, old_touch,
+                          new_row_start, new_pair_j, new_hist, new_touch, swap_sign):
+    """Carry per-contact history over a rebuild (with renumbering ``order[new] = old``).
+
+    History is stored for the pair (a, b), a < b, as seen from a. A pair whose order flips
+    under renumbering takes the history times ``swap_sign`` (-1 for vector springs, +1 for
+    scalars). Rows of pairs that are not touching are not carried: history ends at separation.
+    """
+    n = new_row_start.shape[0] - 1
+    ncol = new_hist.shape[1]
+    carried = 0
+    for i in range(n):
+        oi = order[i]
+        for p in range(new_row_start[i], new_row_start[i + 1]):
+            oj = order[new_pair_j[p]]
+            a = oi if oi < oj else oj
+            b = oj if oi < oj else oi
+            found = -1
+            lo = old_row_start[a]
+            hi = old_row_start[a + 1]
+            # rows are sorted: binary search for b
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if old_pair_j[mid] < b:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < old_row_start[a + 1] and old_pair_j[lo] == b and old_touch[lo]:
+                found = lo
+            if found >= 0:
+                new_touch[p] = 1
+                for c in range(ncol):
+                    s = swap_sign[c] if oi > oj else 1.0
+                    new_hist[p, c] = s * old_hist[found, c]
+                carried += 1
+            else:
+                new_touch[p] = 0
+                for c in range(ncol):
+                    new_hist[p, c] = 0.0
+    return carried
+
+
+@njit(**LEAF)
+def transfer_wall_history(order, old_wpair_i, old_wpair_w, old_hist, old_touch, n_old,
+                          new_wpair_i, new_wpair_w, new_hist, new_touch, n_new):
+    """Carry particle-wall history over a rebuild; wall pairs are keyed by (old particle, wall)."""
+    ncol = new_hist.shape[1]
+    n_particle = order.shape[0]
+    nwall_max = 0
+    for k in range(n_old):
+        if old_wpair_w[k] + 1 > nwall_max:
+            nwall_max = old_wpair_w[k] + 1
+    # key = old particle * nwall + wall, old list sorted by particle then wall
+    carried = 0
+    for p in range(n_new):
+        oi = order[new_wpair_i[p]]
+        w = new_wpair_w[p]
+        lo = 0
+        hi = n_old
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if old_wpair_i[mid] < oi or (old_wpair_i[mid] == oi and old_wpair_w[mid] < w):
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < n_old and old_wpair_i[lo] == oi and old_wpair_w[lo] == w and old_touch[lo]:
+            new_touch[p] = 1
+            for c in range(ncol):
+                new_hist[p, c] = old_hist[lo, c]
+            carried += 1
+        else:
+            new_touch[p] = 0
+            for c in range(ncol):
+                new_hist[p, c] = 0.0
+    return carried

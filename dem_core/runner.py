@@ -1,0 +1,75 @@
+"""Drive a ``Simulation`` through phases, writing samples and frames, with a progress bar.
+
+``run_phase`` advances to a target time (or until a stop condition) in sample-sized chunks,
+writes a time sample after each and a frame (with contacts) every ``frame_every`` samples, and
+shows a tqdm bar with ETA and a health read-out (closure residual, largest overlap). Errors and
+Ctrl-C propagate after the writer has flushed, so the file keeps everything so far.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+
+from tqdm.auto import tqdm
+
+from .errors import SimulationError
+
+
+def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None, frames=0,
+              phase="run", stop=None, extra=None, progress=True, desc=None, max_duration=None,
+              on_sample=None):
+    """Advance ``sim`` by ``duration`` [s] (or ``steps``) or until ``stop(sim)`` is true.
+
+    sample_every : steps between time samples (default: 1/500 of the phase)
+    frames : number of frames (snapshots with contacts) spread over the phase
+    stop : callable checked at every sample; with it, ``max_duration`` [s] bounds the phase
+    extra : callable(sim) -> dict of extra time series for the writer
+    Returns the number of steps taken.
+    """
+    dt = sim.dt
+    if steps is None:
+        span = duration if duration is not None else max_duration
+        if span is None:
+            raise ValueError("run_phase needs duration, steps or max_duration")
+        steps = max(1, int(round(span / dt)))
+    steps = int(steps)
+    if sample_every is None:
+        sample_every = max(1, steps // 500)
+    sample_every = max(1, int(sample_every))
+    n_samples = math.ceil(steps / sample_every)
+    frame_at = set()
+    if frames:
+        frame_at = {min(n_samples - 1, round((k + 1) * n_samples / frames) - 1) for k in range(int(frames))}
+    bar = tqdm(total=steps, desc=desc or phase, unit="step", unit_scale=True, dynamic_ncols=True,
+               disable=not progress, file=sys.stderr, mininterval=0.5)
+    done = 0
+    k = 0
+    last_post = 0.0
+    try:
+        while done < steps:
+            n = min(sample_every, steps - done)
+            record = k in frame_at
+            sim.advance(n, record=record)
+            done += n
+            bar.update(n)
+            ex = extra(sim) if extra is not None else None
+            if writer is not None:
+                writer.sample(phase, ex)
+                if record:
+                    writer.frame(phase)
+            if on_sample is not None:
+                on_sample(sim, ex)
+            now = _time.perf_counter()
+            if progress and now - last_post > 1.0:
+                res, rel = sim.closure()
+                e = sim.energies()
+                bar.set_postfix_str(f"t={sim.time:.4g}s R={rel:.1e} ov={e['max_overlap_ratio']:.1e}",
+                                    refresh=False)
+                last_post = now
+            k += 1
+            if stop is not None and stop(sim):
+                break
+    finally:
+        bar.close()
+    return done

@@ -1,0 +1,424 @@
+"""Scene descriptions in TOML: validation that names every bad field, and ``--set`` overrides.
+
+A scene file has the tables ``[scene]``, ``[simulation]``, ``[output]``, ``[model]``,
+``[watchdog]``, ``[[materials]]``, ``[[interactions]]``, ``[particles]``, ``[box]`` and
+``[[walls]]`` (see ``dem_core/scenes/pour.toml`` for a commented example). Every key is checked
+against the schema below; an unknown key is an error with a suggestion, so a typo never
+silently falls back to a default.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from .contact.params import Interaction
+from .errors import SceneError
+from .materials import Material
+from .walls import Wall, box_walls
+
+NUM = (int, float)
+VEC3 = "vec3"
+
+SCHEMA = {
+    "scene": {"title": str, "description": str, "preset": str},
+    "simulation": {"duration": NUM, "courant": NUM, "dt": NUM, "gravity": VEC3, "threads": int,
+                   "skin": NUM, "seed": int},
+    "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
+    "model": {"tangential": str, "ledger": bool, "particle_energy": bool},
+    "watchdog": {"max_overlap_ratio": NUM, "max_speed": NUM},
+    "materials": {"name": str, "density": NUM, "young_modulus": NUM, "shear_modulus": NUM,
+                  "poisson_ratio": NUM, "rigid": bool},
+    "interactions": {"pair": list, "friction": NUM, "rolling_friction": NUM, "restitution": NUM,
+                     "normal_damping": NUM, "tangential_damping": NUM},
+    "particles": {"material": str, "radius": (int, float, list), "position": list,
+                  "velocity": list, "spin": list, "file": str, "generate": dict},
+    "generate": {"kind": str, "count": int, "radius": NUM, "radius_max": NUM,
+                 "lower": VEC3, "upper": VEC3, "seed": int, "velocity": VEC3},
+    "box": {"lower": VEC3, "upper": VEC3, "material": str, "open_top": bool},
+    "walls": {"name": str, "center": VEC3, "normal": VEC3, "axis": VEC3, "half_extents": list,
+              "material": str, "motion": str, "velocity": VEC3, "target_force": NUM,
+              "target_stress": NUM, "area": NUM, "servo_relax": NUM, "servo_max_speed": NUM,
+              "group": str},
+}
+ARRAYS = ("materials", "interactions", "walls")
+
+DEFAULTS = {
+    "simulation": {"courant": 0.2, "gravity": [0.0, 0.0, -9.81], "threads": 1, "seed": 0},
+    "output": {"samples": 500, "frames": 10, "contacts": True},
+    "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True},
+    "watchdog": {"max_overlap_ratio": 0.25},
+}
+
+
+def _check_type(where, value, kind):
+    if kind == VEC3:
+        ok = isinstance(value, list) and len(value) == 3 and all(
+            isinstance(v, NUM) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+        if not ok:
+            raise SceneError(f"{where} = {value!r}: expected a list of three finite numbers")
+        return
+    if kind is NUM or kind == (int, float):
+        if isinstance(value, bool) or not isinstance(value, NUM) or not math.isfinite(value):
+            raise SceneError(f"{where} = {value!r}: expected a finite number")
+        return
+    if isinstance(kind, tuple):
+        if isinstance(value, bool) or not isinstance(value, kind):
+            raise SceneError(f"{where} = {value!r}: expected one of {[k.__name__ for k in kind]}")
+        return
+    if kind is int and isinstance(value, bool):
+        raise SceneError(f"{where} = {value!r}: expected an integer")
+    if not isinstance(value, kind):
+        raise SceneError(f"{where} = {value!r}: expected {kind.__name__}")
+
+
+def _check_keys(where, table, schema):
+    if not isinstance(table, dict):
+        raise SceneError(f"{where}: expected a table")
+    for key, value in table.items():
+        if key not in schema:
+            hint = difflib.get_close_matches(key, list(schema), n=1)
+            more = f" (did you mean '{hint[0]}'?)" if hint else f"; known keys: {sorted(schema)}"
+            raise SceneError(f"{where}.{key}: unknown key{more}")
+        _check_type(f"{where}.{key}", value, schema[key])
+
+
+def validate(data: dict) -> dict:
+    """Check every table and key; returns a copy with defaults filled in."""
+    data = copy.deepcopy(data)
+    for key in data:
+        if key not in SCHEMA or key == "generate":
+            hint = difflib.get_close_matches(key, [k for k in SCHEMA if k != "generate"], n=1)
+            more = f" (did you mean '{hint[0]}'?)" if hint else ""
+            raise SceneError(f"{key}: unknown table{more}")
+    for key in SCHEMA:
+        if key == "generate":
+            continue
+        if key in ARRAYS:
+            items = data.get(key, [])
+            if not isinstance(items, list):
+                raise SceneError(f"{key}: expected an array of tables ([[{key}]])")
+            for k, item in enumerate(items):
+                label = item.get("name", k) if isinstance(item, dict) else k
+                _check_keys(f"{key}[{label}]", item, SCHEMA[key])
+        elif key in data:
+            _check_keys(key, data[key], SCHEMA[key])
+    gen = data.get("particles", {}).get("generate")
+    if gen is not None:
+        _check_keys("particles.generate", gen, SCHEMA["generate"])
+    for key, defaults in DEFAULTS.items():
+        table = data.setdefault(key, {})
+        for k, v in defaults.items():
+            table.setdefault(k, v)
+    if not data.get("materials"):
+        raise SceneError("materials: at least one [[materials]] table is required")
+    for k, m in enumerate(data["materials"]):
+        if "name" not in m:
+            raise SceneError(f"materials[{k}].name: required")
+    if "particles" not in data:
+        raise SceneError("particles: a [particles] table is required")
+    return data
+
+
+def apply_overrides(data: dict, overrides) -> dict:
+    """Apply ``key=value`` overrides; keys are dotted paths, array items by name or index.
+
+    Values are TOML literals (``simulation.courant=0.1``, ``model.tangential="coulomb"``,
+    ``walls.cap.target_stress=55e3``); a bare word that is not a TOML literal is a string.
+    """
+    data = copy.deepcopy(data)
+    for item in overrides or ():
+        if "=" not in item:
+            raise SceneError(f"--set {item!r}: expected key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        parts = key.split(".")
+        node = data
+        for depth, part in enumerate(parts[:-1]):
+            if isinstance(node, list):
+                node = _array_item(node, part, ".".join(parts[:depth + 1]))
+            else:
+                if part not in node:
+                    if depth == 0 and part in ARRAYS:
+                        raise SceneError(f"--set {key}: the scene has no {part}")
+                    node[part] = {}
+                node = node[part]
+        last = parts[-1]
+        if isinstance(node, list):
+            raise SceneError(f"--set {key}: name an item of '{parts[-2]}' and then a key")
+        node[last] = value
+    return data
+
+
+def _array_item(items, part, where):
+    if part.isdigit() and int(part) < len(items):
+        return items[int(part)]
+    for it in items:
+        if isinstance(it, dict) and it.get("name") == part:
+            return it
+    names = [it.get("name") for it in items if isinstance(it, dict)]
+    raise SceneError(f"--set {where}: no item named {part!r} (items: {names})")
+
+
+@dataclass
+class Scene:
+    """A validated scene: the TOML tables plus the text they came from."""
+
+    data: dict
+    text: str = ""
+    source: str = "<string>"
+    overrides: tuple = ()
+
+    @classmethod
+    def from_toml(cls, path_or_text, overrides=()):
+        if os.path.exists(str(path_or_text)):
+            with open(path_or_text, "rb") as fh:
+                raw = fh.read()
+            text, source = raw.decode(), os.fspath(path_or_text)
+        elif str(path_or_text).endswith(".toml"):
+            raise SceneError(f"scene file {path_or_text!r} does not exist")
+        else:
+            text, source = str(path_or_text), "<string>"
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{source}: not valid TOML: {exc}") from None
+        data = apply_overrides(data, overrides)
+        scene = cls(validate(data), text, source, tuple(overrides))
+        scene.base_dir = os.path.dirname(os.path.abspath(source)) if source != "<string>" else os.getcwd()
+        return scene
+
+    # --------------------------------------------------------------- pieces
+    @property
+    def title(self):
+        return self.data.get("scene", {}).get("title", os.path.basename(self.source))
+
+    def materials(self):
+        out = []
+        for k, m in enumerate(self.data["materials"]):
+            where = f"materials[{m['name']}]"
+            if m.get("rigid", False):
+                out.append(Material(m["name"], rigid=True))
+                continue
+            if ("young_modulus" in m) == ("shear_modulus" in m):
+                raise SceneError(f"{where}: give exactly one of young_modulus or shear_modulus [Pa]")
+            for req in ("density", "poisson_ratio"):
+                if req not in m:
+                    raise SceneError(f"{where}.{req}: required")
+            if "shear_modulus" in m:
+                mat = Material.from_shear_modulus(m["name"], float(m["density"]), float(m["shear_modulus"]),
+                                                  float(m["poisson_ratio"]))
+            else:
+                mat = Material(m["name"], float(m["density"]), float(m["young_modulus"]), float(m["poisson_ratio"]))
+            mat.validate("materials")
+            out.append(mat)
+        return out
+
+    def interactions(self):
+        out = []
+        for k, it in enumerate(self.data.get("interactions", [])):
+            pair = tuple(it.get("pair", ["*", "*"]))
+            if len(pair) != 2 or not all(isinstance(p, str) for p in pair):
+                raise SceneError(f"interactions[{k}].pair = {pair!r}: expected two material names")
+            kw = {k2: float(v) for k2, v in it.items() if k2 != "pair"}
+            obj = Interaction(pair=pair, **kw)
+            obj.validate(f"interactions[{k}]")
+            out.append(obj)
+        return out
+
+    def walls(self):
+        out = []
+        box = self.data.get("box")
+        if box is not None:
+            for req in ("lower", "upper"):
+                if req not in box:
+                    raise SceneError(f"box.{req}: required")
+            lo, hi = np.array(box["lower"], float), np.array(box["upper"], float)
+            if np.any(hi <= lo):
+                raise SceneError(f"box: upper {hi.tolist()} must exceed lower {lo.tolist()} on every axis")
+            bw = box_walls(lo, hi, material=box.get("material", "rigid"))
+            if box.get("open_top", False):
+                bw = [w for w in bw if w.name != "z+"]
+            out += bw
+        for k, w in enumerate(self.data.get("walls", [])):
+            if "name" not in w:
+                raise SceneError(f"walls[{k}].name: required")
+            for req in ("center", "normal", "axis", "half_extents"):
+                if req not in w:
+                    raise SceneError(f"walls[{w['name']}].{req}: required")
+            kw = dict(w)
+            for key in ("center", "normal", "axis", "velocity", "half_extents"):
+                if key in kw:
+                    kw[key] = tuple(float(x) for x in kw[key])
+            out.append(Wall(**kw))
+        return out
+
+    def particles(self):
+        """(position, radius, material name, velocity, spin) from the [particles] table."""
+        p = self.data["particles"]
+        material = p.get("material", self.data["materials"][0]["name"])
+        sources = [k for k in ("file", "position", "generate") if k in p]
+        if len(sources) != 1:
+            raise SceneError(f"particles: give exactly one of file, position or generate (got {sources or 'none'})")
+        velocity = spin = None
+        if "generate" in p:
+            from .scenes.generate import lattice_pack
+
+            g = p["generate"]
+            kind = g.get("kind", "lattice")
+            if kind != "lattice":
+                raise SceneError(f"particles.generate.kind = {kind!r}: expected 'lattice'")
+            for req in ("count", "radius", "lower", "upper"):
+                if req not in g:
+                    raise SceneError(f"particles.generate.{req}: required")
+            if g["count"] < 1:
+                raise SceneError(f"particles.generate.count = {g['count']}: must be >= 1")
+            rng = np.random.default_rng(g.get("seed", self.data["simulation"]["seed"]))
+            r = float(g["radius"])
+            if r <= 0:
+                raise SceneError(f"particles.generate.radius = {r!r}: must be positive [m]")
+            if "radius_max" in g:
+                rmax = float(g["radius_max"])
+                if rmax < r:
+                    raise SceneError(f"particles.generate.radius_max = {rmax!r} < radius = {r!r}")
+                r = rng.uniform(r, rmax, int(g["count"]))
+            pos, rad = lattice_pack(int(g["count"]), r, g["lower"], g["upper"],
+                                    seed=int(g.get("seed", self.data["simulation"]["seed"])))
+            if "velocity" in g:
+                velocity = np.broadcast_to(np.array(g["velocity"], float), pos.shape).copy()
+            return pos, rad, material, velocity, spin
+        if "file" in p:
+            path = p["file"]
+            if not os.path.isabs(path):
+                path = os.path.join(getattr(self, "base_dir", os.getcwd()), path)
+            pos, rad, velocity, spin = read_state_csv(path, p.get("radius"))
+            return pos, rad, material, velocity, spin
+        pos = np.array(p["position"], dtype=float)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise SceneError(f"particles.position: expected a list of [x, y, z], got shape {pos.shape}")
+        if "radius" not in p:
+            raise SceneError("particles.radius: required with particles.position")
+        rad = np.broadcast_to(np.array(p["radius"], float), (pos.shape[0],)).copy()
+        if "velocity" in p:
+            velocity = np.array(p["velocity"], float).reshape(-1, 3)
+            if velocity.shape[0] not in (1, pos.shape[0]):
+                raise SceneError(f"particles.velocity: {velocity.shape[0]} rows for {pos.shape[0]} particles")
+        if "spin" in p:
+            spin = np.array(p["spin"], float).reshape(-1, 3)
+            if spin.shape[0] not in (1, pos.shape[0]):
+                raise SceneError(f"particles.spin: {spin.shape[0]} rows for {pos.shape[0]} particles")
+        return pos, rad, material, velocity, spin
+
+    # --------------------------------------------------------------- build
+    def build(self, threads=None):
+        from .solver import Simulation
+
+        sim_t = self.data["simulation"]
+        model = self.data["model"]
+        wd = self.data["watchdog"]
+        pos, rad, material, velocity, spin = self.particles()
+        if material not in [m["name"] for m in self.data["materials"]]:
+            raise SceneError(f"particles.material = {material!r}: no such material")
+        return Simulation(position=pos, radius=rad, particle_material=material,
+                          materials=self.materials(), walls=self.walls(),
+                          interactions=self.interactions(), velocity=velocity, spin=spin,
+                          tangential=model["tangential"], ledger=model["ledger"],
+                          particle_energy=model["particle_energy"],
+                          courant=sim_t.get("courant"), dt=sim_t.get("dt"),
+                          gravity=sim_t["gravity"], skin=sim_t.get("skin"),
+                          threads=threads if threads is not None else sim_t["threads"],
+                          max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"))
+
+    def duration(self):
+        d = self.data["simulation"].get("duration")
+        if d is None or not (d > 0):
+            raise SceneError(f"simulation.duration = {d!r}: required, a positive time [s]")
+        return float(d)
+
+    def text_with_overrides(self):
+        if not self.overrides:
+            return self.text
+        return self.text + "\n# --set overrides\n" + "\n".join(f"# {o}" for o in self.overrides) + "\n"
+
+
+def read_state_csv(path, radius=None):
+    """Read a state file: '#' header lines, then columns x,y,z[,vx,vy,vz,wx,wy,wz][,radius].
+
+    A header line ``# radius R m`` (or ``radius R``) gives a common radius; ``radius`` overrides it.
+    """
+    if not os.path.exists(path):
+        raise SceneError(f"particles.file = {path!r}: no such file")
+    header = []
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("#"):
+                header.append(line)
+            else:
+                break
+    names = None
+    with open(path) as fh:
+        for line in fh:
+            if not line.startswith("#"):
+                names = [c.strip() for c in line.split(",")]
+                break
+    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=1 if names and not _isnum(names[0]) else 0, ndmin=2)
+    cols = names if names and not _isnum(names[0]) else ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"][:data.shape[1]]
+    col = {c: k for k, c in enumerate(cols)}
+    for req in ("x", "y", "z"):
+        if req not in col:
+            raise SceneError(f"{path}: missing column {req!r}")
+    pos = data[:, [col["x"], col["y"], col["z"]]]
+    vel = data[:, [col["vx"], col["vy"], col["vz"]]] if "vx" in col else None
+    spin = data[:, [col["wx"], col["wy"], col["wz"]]] if "wx" in col else None
+    if radius is not None:
+        rad = np.broadcast_to(np.asarray(radius, float), (pos.shape[0],)).copy()
+    elif "radius" in col:
+        rad = data[:, col["radius"]]
+    else:
+        import re
+
+        m = None
+        for h in header:
+            m = re.search(r"radius\s+([0-9.eE+-]+)", h)
+            if m:
+                break
+        if not m:
+            raise SceneError(f"{path}: no radius column and no 'radius R' in the header; set particles.radius")
+        rad = np.full(pos.shape[0], float(m.group(1)))
+    return pos, rad, vel, spin
+
+
+def header_value(path, key):
+    """A number following ``key`` in a state file's header (e.g. the lid height), or None."""
+    import re
+
+    with open(path) as fh:
+        for line in fh:
+            if not line.startswith("#"):
+                break
+            m = re.search(key, line)
+            if m:
+                return float(m.group(1))
+    return None
+
+
+def _isnum(s):
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False

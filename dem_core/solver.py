@@ -1,0 +1,741 @@
+"""The step loop and the ``Simulation`` object that owns the state of a run.
+
+Data flow per step (kick-drift-kick, see ``integrate``):
+
+    servo walls pick their velocity from the wall loads at t(n)
+    opening kick + drift of particles and walls          -> x(n+1), v(n+1/2), v_pred(n+1)
+    Verlet-list test; a rebuild (renumbering, history carry-over) when needed
+    contact pass at x(n+1)                                -> F(n+1), work increments of [n, n+1]
+    chunk reduction, wall loads, boundary work of [n, n+1]
+    closing kick                                          -> v(n+1), rolling friction, energies
+
+Everything in the loop is compiled; Python sees the run only between samples (and at rebuilds,
+which allocate). Specialisation: ``build_stepper(spec)`` composes the contact pass of the scene's
+``ContactSpec`` with the generic passes, once per process and spec.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from functools import lru_cache
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba import njit
+
+from . import neighbors as nb
+from ._config import FASTMATH
+from .contact.model import (N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FN, W_FT, W_K,
+                            W_NC, ContactSpec, build_contact_pass)
+from .errors import SceneError, SimulationError
+from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
+from .walls import MOTION_MODES
+
+STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
+N_KIN = 6
+
+
+class Particles(NamedTuple):
+    position: np.ndarray
+    velocity: np.ndarray
+    velocity_pred: np.ndarray
+    spin: np.ndarray
+    spin_pred: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    roll_torque: np.ndarray
+    roll_strength: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    inv_mass: np.ndarray
+    inertia: np.ndarray
+    inv_inertia: np.ndarray
+    material: np.ndarray
+    pid: np.ndarray
+    ref_position: np.ndarray
+
+
+class Pairs(NamedTuple):
+    row_start: np.ndarray
+    pair_j: np.ndarray
+    hist: np.ndarray
+    touch: np.ndarray
+    rec: np.ndarray
+
+
+class WallPairs(NamedTuple):
+    wpair_i: np.ndarray
+    wpair_w: np.ndarray
+    count: np.ndarray
+    hist: np.ndarray
+    touch: np.ndarray
+    rec: np.ndarray
+
+
+class WallState(NamedTuple):
+    center: np.ndarray
+    axis1: np.ndarray
+    axis2: np.ndarray
+    normal: np.ndarray
+    half: np.ndarray
+    velocity: np.ndarray
+    material: np.ndarray
+    mode: np.ndarray
+    target: np.ndarray
+    relax: np.ndarray
+    max_speed: np.ndarray
+    ref_center: np.ndarray
+    force: np.ndarray
+    force_normal: np.ndarray
+    force_tangential: np.ndarray
+    stiffness: np.ndarray
+    contacts: np.ndarray
+    work: np.ndarray
+
+
+class Work(NamedTuple):
+    chunk_lo: np.ndarray
+    chunk_hi: np.ndarray
+    wchunk_lo: np.ndarray
+    wchunk_hi: np.ndarray
+    acc_force: np.ndarray
+    acc_torque: np.ndarray
+    acc_roll: np.ndarray
+    acc_wall: np.ndarray
+    ledger: np.ndarray
+    state: np.ndarray
+    diag: np.ndarray
+    dissipation: np.ndarray
+    kin: np.ndarray
+    disp: np.ndarray
+    glob: np.ndarray
+    out: np.ndarray
+
+
+@lru_cache(maxsize=None)
+def build_stepper(spec: ContactSpec):
+    """The compiled step loop for ``spec`` (memoised per process)."""
+    contact_pass = build_contact_pass(spec)
+    ROLLING = spec.rolling
+
+    @njit(fastmath=FASTMATH)
+    def advance(n_steps, resume, sample_last, record_last, dt, gravity, skin, limits, table,
+                P, C, WP, W, K):
+        """Run up to n_steps steps. Returns (status, steps completed).
+
+        STATUS_REBUILD: the Verlet list expired after the drift of step ``steps``; the caller
+        rebuilds and calls again with ``resume=True`` to finish that step.
+        STATUS_OVERLAP / STATUS_SPEED: the watchdog fired; ``K.out`` holds [status, step,
+        particle i, partner j (-1-w for wall w), value].
+        """
+        n_chunks = K.chunk_lo.shape[0]
+        n_wall = W.center.shape[0]
+        for s in range(n_steps):
+            if not (resume and s == 0):
+                servo_velocities(W.mode, W.normal, W.velocity, W.force, W.stiffness, W.target,
+                                 W.relax, W.max_speed, dt)
+                opening_kick_drift(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
+                                   P.force, P.torque, P.roll_torque, P.inv_mass, P.inv_inertia,
+                                   gravity, dt, P.ref_position, K.chunk_lo, K.chunk_hi, K.disp)
+                worst = 0.0
+                for c in range(n_chunks):
+                    d = K.disp[c]
+                    if not (d <= worst):
+                        worst = d
+                worst = math.sqrt(worst)
+                wall_worst = 0.0
+                for w in range(n_wall):
+                    if W.mode[w] != 0:
+                        d2 = 0.0
+                        for k in range(3):
+                            W.center[w, k] += dt * W.velocity[w, k]
+                            d = W.center[w, k] - W.ref_center[w, k]
+                            d2 += d * d
+                        if d2 > wall_worst:
+                            wall_worst = d2
+                wall_worst = math.sqrt(wall_worst)
+                if not (2.0 * worst <= skin and worst + wall_worst <= skin):
+                    K.out[1] = s
+                    return STATUS_REBUILD, s
+            sample = sample_last and s == n_steps - 1
+            record = record_last and s == n_steps - 1
+            contact_pass(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius,
+                         P.mass, P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
+                         WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
+                         W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
+                         table, dt, sample, record, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
+                         K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+                         K.ledger, K.state, K.diag, K.dissipation)
+            if n_chunks > 1:
+                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING)
+            _wall_loads(W, K.acc_wall, dt)
+            closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
+                         P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, gravity,
+                         dt, ROLLING, False, sample, K.chunk_lo, K.chunk_hi, K.kin, K.dissipation)
+            vmax2 = 0.0
+            imax = -1
+            for c in range(n_chunks):
+                if ROLLING:
+                    K.glob[0] += K.kin[c, 3]
+                if not (K.kin[c, 4] <= vmax2):
+                    vmax2 = K.kin[c, 4]
+                    imax = int(K.kin[c, 5])
+            worst_ov = 0.0
+            wi = -1
+            wj = -1
+            for c in range(n_chunks):
+                if not (K.diag[c, 0] <= worst_ov):
+                    worst_ov = K.diag[c, 0]
+                    wi = int(K.diag[c, 1])
+                    wj = int(K.diag[c, 2])
+            if not (worst_ov <= limits[0]):
+                K.out[0] = STATUS_OVERLAP
+                K.out[1] = s
+                K.out[2] = wi
+                K.out[3] = wj
+                K.out[4] = worst_ov
+                return STATUS_OVERLAP, s + 1
+            if not (vmax2 <= limits[1] * limits[1]):
+                K.out[0] = STATUS_SPEED
+                K.out[1] = s
+                K.out[2] = imax
+                K.out[3] = -1
+                K.out[4] = math.sqrt(vmax2) if vmax2 == vmax2 else vmax2
+                return STATUS_SPEED, s + 1
+        return STATUS_OK, n_steps
+
+    return advance
+
+
+@njit(fastmath=FASTMATH)
+def _wall_loads(W, acc_wall, dt):
+    """Sum the chunks' wall loads; boundary work of [n, n+1] by the trapezoid rule."""
+    n_chunks = acc_wall.shape[0]
+    for w in range(W.center.shape[0]):
+        k_sum = 0.0
+        n_c = 0.0
+        for k in range(3):
+            fn = 0.0
+            ft = 0.0
+            for c in range(n_chunks):
+                fn += acc_wall[c, w, W_FN + k]
+                ft += acc_wall[c, w, W_FT + k]
+            W.force_normal[w, k] = fn
+            W.force_tangential[w, k] = ft
+        for c in range(n_chunks):
+            k_sum += acc_wall[c, w, W_K]
+            n_c += acc_wall[c, w, W_NC]
+        W.stiffness[w] = k_sum
+        W.contacts[w] = n_c
+        work = 0.0
+        for k in range(3):
+            f_new = W.force_normal[w, k] + W.force_tangential[w, k]
+            work += 0.5 * (W.force[w, k] + f_new) * W.velocity[w, k] * dt
+            W.force[w, k] = f_new
+        W.work[w] += work
+
+
+def _c(a, dtype=np.float64):
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+class Simulation:
+    """The state of one DEM run: particles, walls, contacts and the energy ledger.
+
+    Build one from a ``Scene`` (``Scene.build()``) or directly:
+
+    position (N, 3) [m], radius (N,) [m], particle_material (N,) names or indices into
+    ``materials``; ``materials`` lists every material (particles' and walls'), ``walls`` a list
+    of ``Wall``, ``interactions`` a list of ``Interaction``. ``tangential`` is "mindlin",
+    "coulomb" or "none". Time step: ``dt`` [s] or ``courant`` C (dt = C min T_R).
+    """
+
+    def __init__(self, *, position, radius, particle_material, materials, walls=(),
+                 interactions=(), velocity=None, spin=None, tangential="mindlin", ledger=True,
+                 particle_energy=True, courant=0.2, dt=None, gravity=(0.0, 0.0, -9.81),
+                 skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
+                 potential_reference=(0.0, 0.0, 0.0), domain=None):
+        from .contact.params import build_table
+        from .integrate import check_courant, rayleigh_times
+
+        position = np.asarray(position, dtype=np.float64)
+        n = position.shape[0] if position.ndim == 2 else -1
+        if position.ndim != 2 or position.shape[1] != 3 or n < 1:
+            raise SceneError(f"particles.position: expected an (N, 3) array, got shape {position.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(position), axis=1))
+        if bad.size:
+            raise SceneError(f"particles.position of particle {bad[0]} is not finite: {position[bad[0]]}")
+        radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,)).copy()
+        bad = np.flatnonzero(~(np.isfinite(radius) & (radius > 0)))
+        if bad.size:
+            raise SceneError(f"particles.radius of particle {bad[0]} = {radius[bad[0]]!r}: must be positive [m]")
+        self.materials = list(materials)
+        names = [m.name for m in self.materials]
+        if len(set(names)) != len(names):
+            raise SceneError(f"materials: duplicate names in {names}")
+        index = {m.name: k for k, m in enumerate(self.materials)}
+        pm = np.broadcast_to(np.asarray(particle_material), (n,))
+        if pm.dtype.kind in "US":
+            try:
+                mat = np.array([index[str(s)] for s in pm], dtype=np.int64)
+            except KeyError as exc:
+                raise SceneError(f"particles.material: unknown material {exc.args[0]!r}; known: {names}") from None
+        else:
+            mat = pm.astype(np.int64)
+            if mat.min() < 0 or mat.max() >= len(self.materials):
+                raise SceneError("particles.material: index out of range")
+        for k in np.unique(mat):
+            self.materials[k].validate("materials", for_particles=True)
+        self.walls = list(walls)
+        wall_names = [w.name for w in self.walls]
+        if len(set(wall_names)) != len(wall_names):
+            raise SceneError(f"walls: duplicate names in {wall_names}")
+        for w in self.walls:
+            w.validate()
+            if w.material not in index:
+                raise SceneError(f"walls.{w.name}.material = {w.material!r}: unknown material; known: {names}")
+            self.materials[index[w.material]].validate("materials", for_particles=False)
+        self.interactions = list(interactions)
+        for k, it in enumerate(self.interactions):
+            it.validate(f"interactions[{k}]")
+            for name in it.pair:
+                if name != "*" and name not in index:
+                    raise SceneError(f"interactions[{k}].pair names unknown material {name!r}; known: {names}")
+        self.table = build_table(self.materials, self.interactions)
+        if tangential not in ("none", "coulomb", "mindlin"):
+            raise SceneError(f"model.tangential = {tangential!r}: expected 'mindlin', 'coulomb' or 'none'")
+
+        density = np.array([self.materials[k].density for k in mat])
+        mass = density * 4.0 / 3.0 * np.pi * radius ** 3
+        inertia = 0.4 * mass * radius ** 2
+
+        # which laws the scene needs
+        pm_set = sorted(set(mat.tolist()))
+        wm_set = sorted({index[w.material] for w in self.walls})
+        from .contact.model import P_DN, P_DT, P_MU, P_MUR
+        pp = self.table[np.ix_(pm_set, pm_set)]
+        pw = self.table[np.ix_(pm_set, wm_set)] if wm_set else np.zeros((1, 1, self.table.shape[2]))
+        wall_tangential = tangential if np.any(pw[..., P_MU] > 0) else "none"
+        if tangential == "coulomb":
+            for sel, label in ((pp, "particle-particle"), (pw if wm_set else None, "particle-wall")):
+                if sel is None:
+                    continue
+                if np.any((sel[..., P_MU] > 0) & (sel[..., P_DT] <= 0)):
+                    raise SceneError(f"model.tangential = 'coulomb' needs tangential_damping > 0 on every "
+                                     f"{label} interaction with friction (it regularises the Coulomb force)")
+        pp_t = tangential if np.any(pp[..., P_MU] > 0) else "none"
+        damping = bool(np.any(pp[..., [P_DN, P_DT]] > 0) or np.any(pw[..., [P_DN, P_DT]] > 0))
+        rolling = bool(np.any(pp[..., P_MUR] > 0) or np.any(pw[..., P_MUR] > 0))
+        threads = int(threads)
+        if threads < 1:
+            raise SceneError(f"simulation.threads = {threads}: must be >= 1")
+        threads = min(threads, numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(threads)
+        self.threads = threads
+        self.spec = ContactSpec(tangential=pp_t, wall_tangential=wall_tangential, damping=damping,
+                                rolling=rolling, ledger=bool(ledger),
+                                particle_energy=bool(ledger and particle_energy),
+                                parallel=threads > 1)
+        self.requested_tangential = tangential
+
+        # time step
+        shear = np.array([self.materials[k].shear_modulus for k in mat])
+        nu = np.array([self.materials[k].poisson_ratio for k in mat])
+        self.rayleigh_time = float(np.min(rayleigh_times(radius, density, shear, nu)))
+        if dt is None:
+            check_courant(courant)
+            self.dt = float(courant) * self.rayleigh_time
+            self.courant = float(courant)
+        else:
+            if not (math.isfinite(dt) and dt > 0):
+                raise SceneError(f"simulation.dt = {dt!r}: must be a positive number [s]")
+            self.dt = float(dt)
+            self.courant = self.dt / self.rayleigh_time
+            if self.courant > 1.0:
+                raise SceneError(f"simulation.dt = {dt:.3e} s exceeds the stability limit: it is "
+                                 f"{self.courant:.2f} Rayleigh times (at most 1)")
+        self.gravity = _c(gravity)
+        if self.gravity.shape != (3,) or not np.all(np.isfinite(self.gravity)):
+            raise SceneError(f"simulation.gravity = {gravity!r}: expected three finite numbers [m/s^2]")
+        self.skin = float(skin) if skin is not None else 0.2 * float(radius.min())
+        if not (self.skin > 0):
+            raise SceneError(f"simulation.skin = {skin!r}: must be > 0 [m]")
+        self.limits = _c([max_overlap_ratio, max_speed if max_speed is not None else np.inf])
+        self.potential_reference = _c(potential_reference)
+        self.domain = None if domain is None else (_c(domain[0]), _c(domain[1]))
+
+        # particles
+        vel = np.zeros((n, 3)) if velocity is None else _c(np.broadcast_to(velocity, (n, 3)))
+        spn = np.zeros((n, 3)) if spin is None else _c(np.broadcast_to(spin, (n, 3)))
+        for label, arr in (("velocity", vel), ("spin", spn)):
+            bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+            if bad.size:
+                raise SceneError(f"particles.{label} of particle {bad[0]} is not finite")
+        n_chunks = threads
+        acc_force = np.zeros((n_chunks, n, 3))
+        acc_torque = np.zeros((n_chunks, n, 3))
+        acc_roll = np.zeros((n_chunks, n))
+        self.P = Particles(position=_c(position.copy()), velocity=vel.copy(), velocity_pred=vel.copy(),
+                           spin=spn.copy(), spin_pred=spn.copy(), force=acc_force[0],
+                           torque=acc_torque[0], roll_torque=np.zeros((n, 3)),
+                           roll_strength=acc_roll[0], radius=_c(radius), mass=_c(mass),
+                           inv_mass=_c(1.0 / mass), inertia=_c(inertia), inv_inertia=_c(1.0 / inertia),
+                           material=_c(mat, np.int64), pid=np.arange(n, dtype=np.int64),
+                           ref_position=_c(position.copy()))
+        nw = len(self.walls)
+        axes = [w.axes() for w in self.walls]
+        self.W = WallState(
+            center=_c([w.center for w in self.walls]).reshape(nw, 3),
+            axis1=_c([a[1] for a in axes]).reshape(nw, 3),
+            axis2=_c([a[2] for a in axes]).reshape(nw, 3),
+            normal=_c([a[0] for a in axes]).reshape(nw, 3),
+            half=_c([w.half_extents for w in self.walls]).reshape(nw, 2),
+            velocity=_c([w.velocity if w.motion == "velocity" else (0, 0, 0) for w in self.walls]).reshape(nw, 3),
+            material=_c([index[w.material] for w in self.walls], np.int64).reshape(nw),
+            mode=_c([MOTION_MODES[w.motion] for w in self.walls], np.int64).reshape(nw),
+            target=_c([w.target() for w in self.walls]).reshape(nw),
+            relax=_c([w.servo_relax for w in self.walls]).reshape(nw),
+            max_speed=_c([w.servo_max_speed for w in self.walls]).reshape(nw),
+            ref_center=_c([w.center for w in self.walls]).reshape(nw, 3),
+            force=np.zeros((nw, 3)), force_normal=np.zeros((nw, 3)),
+            force_tangential=np.zeros((nw, 3)), stiffness=np.zeros(nw), contacts=np.zeros(nw),
+            work=np.zeros(nw))
+        self.wall_index = {w.name: k for k, w in enumerate(self.walls)}
+        self._check_inside()
+        hw = self.spec.history_width
+        self.C = Pairs(row_start=np.zeros(n + 1, np.int64), pair_j=np.zeros(0, np.int32),
+                       hist=np.zeros((0, hw)), touch=np.zeros(0, np.uint8), rec=np.zeros((0, N_REC)))
+        self.WP = WallPairs(wpair_i=np.zeros(0, np.int32), wpair_w=np.zeros(0, np.int32),
+                            count=np.zeros(1, np.int64), hist=np.zeros((0, hw)),
+                            touch=np.zeros(0, np.uint8), rec=np.zeros((0, N_REC)))
+        self.K = Work(chunk_lo=np.zeros(n_chunks, np.int64), chunk_hi=np.zeros(n_chunks, np.int64),
+                      wchunk_lo=np.zeros(n_chunks, np.int64), wchunk_hi=np.zeros(n_chunks, np.int64),
+                      acc_force=acc_force, acc_torque=acc_torque, acc_roll=acc_roll,
+                      acc_wall=np.zeros((n_chunks, nw, N_WALLACC)),
+                      ledger=np.zeros((n_chunks, N_LEDGER)), state=np.zeros((n_chunks, N_STATE)),
+                      diag=np.zeros((n_chunks, N_DIAG)),
+                      dissipation=np.zeros((n_chunks, n, N_PP)),
+                      kin=np.zeros((n_chunks, N_KIN)), disp=np.zeros(n_chunks), glob=np.zeros(4),
+                      out=np.zeros(5))
+        self.step = 0
+        self.rebuilds = 0
+        self.compile_seconds = 0.0
+        self.wall_seconds = 0.0
+        self._record_valid = False
+        t0 = _time.perf_counter()
+        self._advance = build_stepper(self.spec)
+        self._contact_pass = build_contact_pass(self.spec)
+        self._rebuild()
+        self._initial_forces()
+        # compile the step loop now (a zero-step call), so its cost is counted here
+        self._advance(0, False, True, False, self.dt, self.gravity, self.skin, self.limits,
+                      self.table, self.P, self.C, self.WP, self.W, self.K)
+        self.initial = self.energies()
+        self.compile_seconds = _time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ set-up
+    def _check_inside(self):
+        """A particle behind a wall, within the wall's footprint, is outside the scene."""
+        P, W = self.P, self.W
+        for w in range(W.center.shape[0]):
+            r = P.position - W.center[w]
+            h = r @ W.normal[w]
+            s1 = np.abs(r @ W.axis1[w])
+            s2 = np.abs(r @ W.axis2[w])
+            behind = (h < 0) & (s1 <= W.half[w, 0]) & (s2 <= W.half[w, 1])
+            if np.any(behind):
+                i = int(np.flatnonzero(behind)[0])
+                raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies behind wall "
+                                 f"'{self.walls[w].name}' (outside the box)")
+        if self.domain is not None:
+            lo, hi = self.domain
+            out = np.any((P.position < lo) | (P.position > hi), axis=1)
+            if np.any(out):
+                i = int(np.flatnonzero(out)[0])
+                raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies outside the "
+                                 f"domain {lo.tolist()} .. {hi.tolist()}")
+
+    def _rebuild(self):
+        P, K = self.P, self.K
+        n = P.position.shape[0]
+        if K.dissipation.shape[0] > 1:
+            K.dissipation[0] += K.dissipation[1:].sum(axis=0)
+            K.dissipation[1:] = 0.0
+        cell = 2.0 * float(P.radius.max()) + self.skin
+        lo, size, dims = nb.grid_for(P.position, cell, max(8 * n, 64))
+        order, cell_start = nb.cell_order(P.position, lo, size, dims)
+        for arr in (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
+                    P.roll_torque, P.roll_strength, P.radius, P.mass, P.inv_mass, P.inertia,
+                    P.inv_inertia, P.material, P.pid):
+            arr[...] = arr[order]
+        K.dissipation[0] = K.dissipation[0][order]
+        row_count = np.empty(n, np.int64)
+        nb.count_pairs(P.position, P.radius, self.skin, lo, size, dims, cell_start, row_count)
+        row_start = np.zeros(n + 1, np.int64)
+        np.cumsum(row_count, out=row_start[1:])
+        m = int(row_start[-1])
+        hw = self.spec.history_width
+        cap = max(m, 1)
+        pair_j = np.empty(cap, np.int32)
+        nb.fill_pairs(P.position, P.radius, self.skin, lo, size, dims, cell_start, row_start, pair_j)
+        hist = np.zeros((cap, hw))
+        touch = np.zeros(cap, np.uint8)
+        swap = self.spec.history_swap_sign
+        if hw:
+            nb.transfer_pair_history(order, self.C.row_start, self.C.pair_j, self.C.hist,
+                                     self.C.touch, row_start, pair_j, hist, touch, swap)
+        self.C = Pairs(row_start=row_start, pair_j=pair_j, hist=hist, touch=touch,
+                       rec=np.zeros((cap, N_REC)))
+        W = self.W
+        args = (P.position, P.radius, self.skin, W.center, W.axis1, W.axis2, W.normal, W.half)
+        mw = nb.build_wall_pairs(*args, np.zeros(0, np.int32), np.zeros(0, np.int32), True)
+        wcap = max(mw, 1)
+        wi = np.zeros(wcap, np.int32)
+        ww = np.zeros(wcap, np.int32)
+        nb.build_wall_pairs(*args, wi, ww, False)
+        whist = np.zeros((wcap, hw))
+        wtouch = np.zeros(wcap, np.uint8)
+        if hw:
+            nb.transfer_wall_history(order, self.WP.wpair_i, self.WP.wpair_w, self.WP.hist,
+                                     self.WP.touch, int(self.WP.count[0]), wi, ww, whist, wtouch, mw)
+        self.WP = WallPairs(wpair_i=wi, wpair_w=ww, count=np.array([mw], np.int64), hist=whist,
+                            touch=wtouch, rec=np.zeros((wcap, N_REC)))
+        # balance chunks by work: pairs + wall pairs + 1 per particle
+        cost = row_count.astype(np.float64) + 1.0
+        if mw:
+            cost += np.bincount(wi[:mw], minlength=n)
+        csum = np.cumsum(cost)
+        n_chunks = K.chunk_lo.shape[0]
+        bounds = np.searchsorted(csum, csum[-1] * np.arange(1, n_chunks) / n_chunks)
+        edges = np.concatenate([[0], bounds, [n]]).astype(np.int64)
+        K.chunk_lo[:] = edges[:-1]
+        K.chunk_hi[:] = edges[1:]
+        K.wchunk_lo[:] = np.searchsorted(wi[:mw], K.chunk_lo)
+        K.wchunk_hi[:] = np.searchsorted(wi[:mw], K.chunk_hi)
+        P.ref_position[...] = P.position
+        W.ref_center[...] = W.center
+        self.rebuilds += 1
+        self._record_valid = False
+
+    def _initial_forces(self):
+        P, C, WP, W, K = self.P, self.C, self.WP, self.W, self.K
+        self._contact_pass(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius,
+                           P.mass, P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
+                           WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
+                           W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
+                           self.table, 0.0, True, True, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
+                           K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+                           K.ledger, K.state, K.diag, K.dissipation)
+        if K.chunk_lo.shape[0] > 1:
+            reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling)
+        _wall_loads(W, K.acc_wall, 0.0)
+        closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
+                     P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, self.gravity,
+                     self.dt, self.spec.rolling, True, True, K.chunk_lo, K.chunk_hi, K.kin,
+                     K.dissipation)
+        self._record_valid = True
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def time(self) -> float:
+        """Simulated time [s] (step count times dt, so it never drifts)."""
+        return self.step * self.dt
+
+    def advance(self, n_steps: int, record: bool = False) -> None:
+        """Advance ``n_steps`` steps; the last one is a sample step (energies are current).
+
+        ``record=True`` also stores every contact's forces at the last step (``contacts()``).
+        Raises ``SimulationError`` (naming step and particles) if the watchdog fires.
+        """
+        if n_steps <= 0:
+            return
+        remaining = int(n_steps)
+        resume = False
+        t0 = _time.perf_counter()
+        while remaining > 0:
+            status, done = self._advance(remaining, resume, True, record, self.dt, self.gravity,
+                                         self.skin, self.limits, self.table, self.P, self.C,
+                                         self.WP, self.W, self.K)
+            if status == STATUS_REBUILD:
+                self.step += done
+                remaining -= done
+                self._rebuild()
+                resume = True
+                continue
+            self.step += done
+            remaining -= done
+            if status != STATUS_OK:
+                self.wall_seconds += _time.perf_counter() - t0
+                self._raise_watchdog(status)
+            resume = False
+        self.wall_seconds += _time.perf_counter() - t0
+        self._record_valid = record
+        if self.domain is not None:
+            lo, hi = self.domain
+            out = np.any((self.P.position < lo) | (self.P.position > hi), axis=1)
+            if np.any(out):
+                idx = np.flatnonzero(out)
+                ids = [int(self.P.pid[i]) for i in idx[:10]]
+                raise SimulationError(
+                    f"{idx.size} particle(s) left the domain by step {self.step} "
+                    f"(t = {self.time:.6g} s): particle ids {ids}; first at "
+                    f"{self.P.position[idx[0]].tolist()}", step=self.step, particles=ids)
+
+    def _raise_watchdog(self, status):
+        out = self.K.out
+        step = self.step
+        i = int(out[2])
+        j = int(out[3])
+        value = float(out[4])
+        pid_i = int(self.P.pid[i]) if i >= 0 else -1
+        if status == STATUS_OVERLAP:
+            if j >= 0:
+                partner = f"particle {int(self.P.pid[j])}"
+                ids = [pid_i, int(self.P.pid[j])]
+            else:
+                partner = f"wall '{self.walls[-1 - j].name}'"
+                ids = [pid_i]
+            raise SimulationError(
+                f"overlap runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} and "
+                f"{partner} overlap by {value:.3g} of the smaller radius (limit "
+                f"{self.limits[0]:.3g}); the time step {self.dt:.3e} s (C = {self.courant:.3g}) "
+                "is likely too large for this load or impact speed", step=step, particles=ids)
+        raise SimulationError(
+            f"velocity runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} moves at "
+            f"{value:.3g} m/s (limit {self.limits[1]:.3g} m/s)", step=step, particles=[pid_i])
+
+    # ------------------------------------------------------------------ ledger
+    def energies(self) -> dict:
+        """Every ledger term at the current (sample) step [J], and the closure residual.
+
+        State terms are recomputed from the state (kinetic from velocities, normal elastic
+        from overlaps); dissipation and boundary work are cumulative since t = 0.
+        """
+        K = self.K
+        kin = K.kin.sum(axis=0)
+        st = K.state.sum(axis=0)
+        led = K.ledger.sum(axis=0)
+        pot_ref = -float(np.dot(self.P.mass.sum() * self.gravity, self.potential_reference))
+        e = {
+            "kinetic_translational": float(kin[0]),
+            "kinetic_rotational": float(kin[1]),
+            "potential_gravity": float(kin[2]) - pot_ref,
+            "elastic_normal": float(st[0]),
+            "elastic_tangential": float(st[1]),
+            "dissipated_normal_damping": float(led[0]),
+            "dissipated_tangential_damping": float(led[1]),
+            "dissipated_sliding_friction": float(led[2]),
+            "dissipated_contact_separation": float(led[3]),
+            "dissipated_rolling_friction": float(K.glob[0]),
+            "work_boundary": float(self.W.work.sum()),
+        }
+        e["contacts"] = int(st[2])
+        e["wall_contacts"] = int(st[3])
+        e["sliding_contacts"] = int(st[4])
+        e["max_overlap_ratio"] = float(st[5])
+        return e
+
+    def closure(self, e=None, e0=None) -> tuple:
+        """Residual R = W_b - dE_state - D [J] and |R| relative to max(|W_b|, D, E_state(0))."""
+        from .ledger import closure
+        return closure(self.energies() if e is None else e, self.initial if e0 is None else e0)
+
+    # ------------------------------------------------------------------ views
+    def state_by_id(self) -> dict:
+        """Particle arrays in original id order (positions, v(n), spins, radii, materials)."""
+        order = np.argsort(self.P.pid)
+        P = self.P
+        diss = self.K.dissipation.sum(axis=0)[order]
+        return {"position": P.position[order], "velocity": P.velocity[order],
+                "spin": P.spin[order], "radius": P.radius[order], "mass": P.mass[order],
+                "material": P.material[order], "force": P.force[order],
+                "dissipation": diss}
+
+    def contacts(self) -> dict:
+        """Active contacts at the last recorded step (``advance(..., record=True)``).
+
+        Returns arrays: i, j (original ids; a wall w is ``n_particle + w``), overlap [m],
+        normal (unit, j to i), force_normal (3) [N], force_tangential (3) [N] (force on i),
+        contact point [m], sliding flag.
+        """
+        if not self._record_valid:
+            raise RuntimeError("contacts() needs the last advance() to have record=True")
+        P, C, WP, W = self.P, self.C, self.WP, self.W
+        n = P.position.shape[0]
+        m = int(C.row_start[-1])
+        rows = np.repeat(np.arange(n), np.diff(C.row_start))
+        sel = np.flatnonzero(C.rec[:m, 4] > 0)
+        i = rows[sel]
+        j = C.pair_j[sel].astype(np.int64)
+        d = P.position[i] - P.position[j]
+        normal = d / np.linalg.norm(d, axis=1)[:, None]
+        ov = C.rec[sel, 4]
+        point = P.position[j] + (P.radius[j] - 0.5 * ov)[:, None] * normal
+        fn = C.rec[sel, 0][:, None] * normal
+        ft = C.rec[sel, 1:4]
+        slide = C.rec[sel, 5] > 0
+        mw = int(WP.count[0])
+        wsel = np.flatnonzero(WP.rec[:mw, 4] > 0)
+        wi = WP.wpair_i[wsel].astype(np.int64)
+        ww = WP.wpair_w[wsel].astype(np.int64)
+        wov = WP.rec[wsel, 4]
+        # the wall-contact normal: from the nearest point of the rectangle to the centre
+        wn = np.empty((wsel.size, 3))
+        wpoint = np.empty((wsel.size, 3))
+        for k in range(wsel.size):
+            a, w = wi[k], ww[k]
+            dist, ux, uy, uz, _ = nb.wall_distance(P.position[a, 0], P.position[a, 1], P.position[a, 2],
+                                                   W.center[w], W.axis1[w], W.axis2[w], W.normal[w],
+                                                   W.half[w, 0], W.half[w, 1])
+            wn[k] = (ux, uy, uz)
+            wpoint[k] = P.position[a] - (P.radius[a] - 0.5 * wov[k]) * wn[k]
+        wfn = WP.rec[wsel, 0][:, None] * wn
+        from .contact.model import P_E
+        r_eff = P.radius[i] * P.radius[j] / (P.radius[i] + P.radius[j])
+        en = 8.0 / 15.0 * self.table[P.material[i], P.material[j], P_E] * np.sqrt(r_eff * ov) * ov ** 2
+        wen = (8.0 / 15.0 * self.table[P.material[wi], W.material[ww], P_E]
+               * np.sqrt(P.radius[wi] * wov) * wov ** 2)
+        et = C.hist[sel, 3] if (C.hist.shape[1] and self.spec.tangential == "mindlin") else np.zeros(sel.size)
+        wet = (WP.hist[wsel, 3] if (WP.hist.shape[1] and self.spec.wall_tangential == "mindlin")
+               else np.zeros(wsel.size))
+        return {
+            "elastic_normal": np.concatenate([en, wen]),
+            "elastic_tangential": np.concatenate([et, wet]),
+            "i": np.concatenate([P.pid[i], P.pid[wi]]),
+            "j": np.concatenate([P.pid[j], n + ww]),
+            "overlap": np.concatenate([ov, wov]),
+            "normal": np.concatenate([normal, wn]),
+            "force_normal": np.concatenate([fn, wfn]),
+            "force_tangential": np.concatenate([ft, WP.rec[wsel, 1:4]]),
+            "contact_point": np.concatenate([point, wpoint]),
+            "sliding": np.concatenate([slide, WP.rec[wsel, 5] > 0]),
+        }
+
+    # ------------------------------------------------------------------ walls
+    def set_wall_velocity(self, name: str, velocity) -> None:
+        """Make a wall move at a prescribed velocity [m/s] from the next step on."""
+        w = self._wall(name)
+        self.W.mode[w] = MOTION_MODES["velocity"]
+        self.W.velocity[w] = _c(velocity)
+
+    def fix_wall(self, name: str) -> None:
+        w = self._wall(name)
+        self.W.mode[w] = MOTION_MODES["fixed"]
+        self.W.velocity[w] = 0.0
+
+    def set_wall_servo(self, name: str, target_force: float, relax=None, max_speed=None) -> None:
+        """Servo a wall along its normal to hold ``target_force`` [N] (compressive load)."""
+        w = self._wall(name)
+        self.W.mode[w] = MOTION_MODES["servo"]
+        self.W.target[w] = float(target_force)
+        if relax is not None:
+            self.W.relax[w] = float(relax)
+        if max_speed is not None:
+            self.W.max_speed[w] = float(max_speed)
+
+    def _wall(self, name):
+        try:
+            return self.wall_index[name]
+        except KeyError:
+            raise SceneError(f"no wall named {name!r}; walls: {list(self.wall_index)}") from None

@@ -1,0 +1,81 @@
+"""``grainlab`` command line: run, verify, report, bench, sweep, vtk."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def _preset_path(name):
+    """A scene path, or the path of a preset shipped with the package."""
+    if os.path.exists(name):
+        return name
+    here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "dem_core", "scenes")
+    import dem_core
+
+    pkg = os.path.join(os.path.dirname(dem_core.__file__), "scenes")
+    for d in (pkg, here):
+        cand = os.path.join(d, name if name.endswith(".toml") else name + ".toml")
+        if os.path.exists(cand):
+            return cand
+    return None
+
+
+def cmd_run(args):
+    from dem_core import Scene, SceneError, SimulationError, run
+
+    path = _preset_path(args.scene)
+    if path is None:
+        from dem_core.scenes import presets
+
+        if args.scene in presets.PRESETS:
+            return presets.run_preset(args.scene, args.output, overrides=args.set,
+                                      threads=args.threads, progress=not args.quiet)
+        print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
+        return 2
+    try:
+        scene = Scene.from_toml(path, overrides=args.set)
+        run(scene, args.output, progress=not args.quiet, threads=args.threads)
+    except SceneError as exc:
+        print(f"grainlab run: invalid scene: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"grainlab run: stopped: {exc}\n(the dataset written so far is in {args.output})", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"\ngrainlab run: interrupted; the dataset so far is in {args.output}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_verify(args):
+    from dem_core.verification import run_verification
+
+    ok = run_verification(courant=args.courant, quick=args.quick, out=sys.stdout)
+    return 0 if ok else 1
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="grainlab", description="A virtual laboratory for granular materials (DEM).")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run a scene (TOML file or preset name) and write a NetCDF dataset")
+    p.add_argument("scene", help="scene TOML file, or a preset name (pour, demo, mono-paper, poly-paper)")
+    p.add_argument("-o", "--output", default="run.nc", help="output NetCDF file (default run.nc)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene value, e.g. --set simulation.courant=0.1 (repeatable)")
+    p.add_argument("--threads", type=int, default=None, help="threads (default: the scene's)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("verify", help="run the particle-level benchmark suite (Chung & Ooi 2011) and print a table")
+    p.add_argument("--courant", type=float, default=None, help="Courant number (default: the suite's, 0.05)")
+    p.add_argument("--quick", action="store_true", help="fewer impact angles and speeds")
+    p.set_defaults(func=cmd_verify)
+
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
