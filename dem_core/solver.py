@@ -696,8 +696,9 @@ class Simulation:
         en = 8.0 / 15.0 * self.table[P.material[i], P.material[j], P_E] * np.sqrt(r_eff * ov) * ov ** 2
         wen = (8.0 / 15.0 * self.table[P.material[wi], W.material[ww], P_E]
                * np.sqrt(P.radius[wi] * wov) * wov ** 2)
-        et = C.hist[sel, 3] if (C.hist.shape[1] and self.spec.tangential == "mindlin") else np.zeros(sel.size)
-        wet = (WP.hist[wsel, 3] if (WP.hist.shape[1] and self.spec.wall_tangential == "mindlin")
+        col = self.spec.layout().get("tangential_spring_energy", (None,))[0]
+        et = C.hist[sel, col] if (col is not None and self.spec.tangential == "mindlin") else np.zeros(sel.size)
+        wet = (WP.hist[wsel, col] if (col is not None and self.spec.wall_tangential == "mindlin")
                else np.zeros(wsel.size))
         return {
             "elastic_normal": np.concatenate([en, wen]),

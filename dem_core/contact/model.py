@@ -27,10 +27,18 @@ TANGENTIAL_MODELS = ("none", "coulomb", "mindlin")
 P_E, P_G, P_MU, P_MUR, P_DN, P_DT = range(6)
 N_PARAM = 6
 
-# per-contact history columns (Mindlin only): the spring force (3) and its stored work (1)
-H_FT = 0
-H_ET = 3
-MINDLIN_HISTORY = (("tangential_spring_force", 3, -1.0), ("tangential_spring_energy", 1, 1.0))
+# per-contact history: named slots, laid out by ContactSpec.layout() (never raw offsets)
+#   tangential_spring_force (3)  Mindlin spring, force on i            [N]    swap -1
+#   tangential_spring_energy (1) stored spring work of the contact      [J]    swap +1
+#   previous_normal (3)          unit normal of the previous step       [1]    swap -1
+#   previous_normal_damping (1)  applied normal dashpot force (along n) [N]    swap +1
+#   previous_tangential (3)      applied tangential dashpot / Coulomb   [N]    swap -1
+#   previous_sliding (1)         Coulomb limit active at previous step  [1]    swap +1
+HISTORY_SLOTS = {
+    "tangential_spring_force": (3, -1.0), "tangential_spring_energy": (1, 1.0),
+    "previous_normal": (3, -1.0), "previous_normal_damping": (1, 1.0),
+    "previous_tangential": (3, -1.0), "previous_sliding": (1, 1.0),
+}
 
 # per-chunk cumulative ledger columns (contact-level dissipation)
 L_NORMAL_DAMPING, L_TANGENTIAL_DAMPING, L_FRICTION, L_SEPARATION = range(4)
@@ -81,15 +89,35 @@ class ContactSpec:
             raise ValueError("ContactSpec.particle_energy needs ledger=True")
 
     @property
+    def mindlin(self) -> bool:
+        return "mindlin" in (self.tangential, self.wall_tangential)
+
+    def layout(self) -> dict:
+        """History slots this spec needs: name -> (first column, size)."""
+        names = []
+        if self.mindlin:
+            names.append("tangential_spring_force")
+            if self.ledger:
+                names.append("tangential_spring_energy")
+        if self.ledger:
+            names += ["previous_normal", "previous_normal_damping", "previous_tangential",
+                      "previous_sliding"]
+        out, col = {}, 0
+        for name in names:
+            size = HISTORY_SLOTS[name][0]
+            out[name] = (col, size)
+            col += size
+        return out
+
+    @property
     def history_width(self) -> int:
-        return 4 if "mindlin" in (self.tangential, self.wall_tangential) else 0
+        return sum(size for _c, size in self.layout().values())
 
     @property
     def history_swap_sign(self) -> np.ndarray:
         signs = []
-        if self.history_width:
-            for _name, size, sign in MINDLIN_HISTORY:
-                signs += [sign] * size
+        for name, (_c, size) in self.layout().items():
+            signs += [HISTORY_SLOTS[name][1]] * size
         return np.array(signs, dtype=np.float64)
 
     def canonical(self) -> str:
@@ -104,60 +132,45 @@ class ContactSpec:
 
 
 @lru_cache(maxsize=None)
-def _make_interaction(tangential: str, damping: bool, ledger: bool):
-    """One contact's force law and work increments, specialised on its model choices."""
+def _make_interaction(tangential: str, damping: bool):
+    """One contact's force law and its work increments, specialised on its model choices."""
     MINDLIN = tangential == "mindlin"
     COULOMB = tangential == "coulomb"
     DAMPING = damping
-    LEDGER = ledger
 
     @njit(fastmath=FASTMATH, inline="always")
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
-                 vhx, vhy, vhz, vpx, vpy, vpz, sx, sy, sz, dt):
-        """Forces of one contact and the work increments of the step that led to it.
+                 dsx, dsy, dsz, vpx, vpy, vpz, sx, sy, sz):
+        """Forces of one contact at the current step.
 
-        n points from j to i; v_h is the relative velocity (i w.r.t. j) at the contact over
-        the last drift (the half-step velocity, so v_h dt is the relative displacement), v_p
-        the predicted velocity at the force time (used by the dashpots). s is the stored
-        Mindlin spring force. Returns
-        (fn, ftx, fty, ftz, new spring (3), fn_elastic,
-         d_normal_damping, d_tangential_damping, d_friction, d_spring_energy, sliding).
+        n : unit normal from j to i; overlap [m]; ds : relative displacement of the contact
+        point of i w.r.t. j over the last step, arms along the current n [m]; vp : predicted
+        relative velocity at the contact [m/s] (drives the dashpots); s : spring force of the
+        previous step (Mindlin history) [N].
+        Returns (fn, fdn, ft (3), fd (3), new spring (3), fn_elastic, slip_work, sliding):
+        fn the total normal force on i along n (clamped >= 0), fdn = fn - fn_elastic its
+        dashpot part, ft the total tangential force on i, fd its non-spring part (the
+        tangential dashpot, or the whole Coulomb-only force).
         """
         sqrt_ro = math.sqrt(r_eff * overlap)
         fn_el = hertz_force(overlap, sqrt_ro, e_eff)
         vn_p = vpx * nx + vpy * ny + vpz * nz
         fn = fn_el
         if DAMPING:
-            cn = viscous_coefficient(dn, m_eff, e_eff, sqrt_ro)
-            fn = fn_el - cn * vn_p
+            fn = fn_el - viscous_coefficient(dn, m_eff, e_eff, sqrt_ro) * vn_p
             if fn < 0.0:
                 fn = 0.0
-        d_nd = 0.0
-        d_td = 0.0
-        d_fr = 0.0
-        d_se = 0.0
-        vn_h = vhx * nx + vhy * ny + vhz * nz
-        vthx = vhx - vn_h * nx
-        vthy = vhy - vn_h * ny
-        vthz = vhz - vn_h * nz
-        sqrt_rm = 0.0
-        if LEDGER and DAMPING:
-            # dashpot work by the midpoint rule: state at t - dt/2 from the half-step velocity
-            overlap_mid = overlap + 0.5 * dt * vn_h
-            if overlap_mid > 0.0 and dt > 0.0:
-                sqrt_rm = math.sqrt(r_eff * overlap_mid)
-                cn_m = viscous_coefficient(dn, m_eff, e_eff, sqrt_rm)
-                fd_m = -cn_m * vn_h
-                fel_m = hertz_force(overlap_mid, sqrt_rm, e_eff)
-                if fel_m + fd_m < 0.0:
-                    fd_m = -fel_m
-                d_nd = -fd_m * vn_h * dt
+        fdn = fn - fn_el
         ftx = 0.0
         fty = 0.0
         ftz = 0.0
+        fdx = 0.0
+        fdy = 0.0
+        fdz = 0.0
         nsx = 0.0
         nsy = 0.0
         nsz = 0.0
+        slip_work = 0.0
         sliding = False
         if MINDLIN or COULOMB:
             vtpx = vpx - vn_p * nx
@@ -169,36 +182,64 @@ def _make_interaction(tangential: str, damping: bool, ledger: bool):
             cap = mu * fn_el
             if MINDLIN:
                 ox, oy, oz = rotate_rescale_tangent(sx, sy, sz, nx, ny, nz)
-                kt = mindlin_stiffness(sqrt_ro, g_eff)
-                dux = vthx * dt
-                duy = vthy * dt
-                duz = vthz * dt
-                nsx, nsy, nsz, slip_work, sliding = mindlin_update(ox, oy, oz, kt, dux, duy, duz, cap)
-                ftx = nsx - ct * vtpx
-                fty = nsy - ct * vtpy
-                ftz = nsz - ct * vtpz
-                if LEDGER:
-                    spring_work = -0.5 * ((ox + nsx) * dux + (oy + nsy) * duy + (oz + nsz) * duz)
-                    d_fr = slip_work
-                    d_se = spring_work - slip_work
-                    if DAMPING and sqrt_rm > 0.0:
-                        ct_m = viscous_coefficient(dtf, m_eff, e_eff, sqrt_rm)
-                        d_td = ct_m * (vthx * vthx + vthy * vthy + vthz * vthz) * dt
+                ds_n = dsx * nx + dsy * ny + dsz * nz
+                nsx, nsy, nsz, slip_work, sliding = mindlin_update(
+                    ox, oy, oz, mindlin_stiffness(sqrt_ro, g_eff),
+                    dsx - ds_n * nx, dsy - ds_n * ny, dsz - ds_n * nz, cap)
+                fdx = -ct * vtpx
+                fdy = -ct * vtpy
+                fdz = -ct * vtpz
+                ftx = nsx + fdx
+                fty = nsy + fdy
+                ftz = nsz + fdz
             else:
-                ftx, fty, ftz, sliding = coulomb_force(vtpx, vtpy, vtpz, ct, cap)
-                if LEDGER and sqrt_rm > 0.0:
-                    overlap_mid = overlap + 0.5 * dt * vn_h
-                    vt_h = math.sqrt(vthx * vthx + vthy * vthy + vthz * vthz)
-                    ct_m = viscous_coefficient(dtf, m_eff, e_eff, sqrt_rm)
-                    cap_m = mu * hertz_force(overlap_mid, sqrt_rm, e_eff)
-                    viscous_m = ct_m * vt_h
-                    if viscous_m > cap_m:
-                        d_fr = cap_m * vt_h * dt
-                    else:
-                        d_td = viscous_m * vt_h * dt
-        return (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se, sliding)
+                fdx, fdy, fdz, sliding = coulomb_force(vtpx, vtpy, vtpz, ct, cap)
+                ftx = fdx
+                fty = fdy
+                ftz = fdz
+        return (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding)
 
-    return interact
+    @njit(fastmath=FASTMATH, inline="always")
+    def increments(pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz,
+                   dox, doy, doz, nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
+                   dsx, dsy, dsz, slip_work):
+        """Work of the step [n, n+1] by the trapezoid rule over the forces actually applied.
+
+        A force F applied at step k moved its particles through the displacement of the step
+        with the arms of step k, so the work done on the contact is
+        -1/2 (F(n) . ds_old + F(n+1) . ds_new), with ds_old the displacement computed with the
+        previous normal. This is exactly the work the velocity-Verlet kicks put into kinetic
+        energy, so the closure residual keeps only the integration error of the elastic state
+        function and of the kinetic energy. Previous values are zero on a contact's first step;
+        the new ones are zero on the step after it ends.
+        Returns (normal damping, tangential damping, friction, spring-energy change) [J].
+        """
+        d_nd = -0.5 * (pfdn * (pnx * dox + pny * doy + pnz * doz)
+                       + fdn * (nx * dsx + ny * dsy + nz * dsz))
+        old_t = -0.5 * (pfdx * dox + pfdy * doy + pfdz * doz)
+        new_t = -0.5 * (fdx * dsx + fdy * dsy + fdz * dsz)
+        d_td = 0.0
+        d_fr = 0.0
+        d_se = 0.0
+        if COULOMB:
+            if psl > 0.0:
+                d_fr += old_t
+            else:
+                d_td += old_t
+            if sliding:
+                d_fr += new_t
+            else:
+                d_td += new_t
+        else:
+            d_td = old_t + new_t
+        if MINDLIN:
+            spring_work = -0.5 * ((psx * dox + psy * doy + psz * doz)
+                                  + (nsx * dsx + nsy * dsy + nsz * dsz))
+            d_fr += slip_work
+            d_se = spring_work - slip_work
+        return d_nd, d_td, d_fr, d_se
+
+    return interact, increments
 
 
 @lru_cache(maxsize=None)
@@ -209,8 +250,9 @@ def build_contact_pass(spec: ContactSpec):
     accumulating into its own force arrays, so the pass runs in parallel without races and a
     run is bitwise reproducible for a given number of chunks.
     """
-    pp = _make_interaction(spec.tangential, spec.damping, spec.ledger)
-    pw = _make_interaction(spec.wall_tangential, spec.damping, spec.ledger)
+    pp, pp_inc = _make_interaction(spec.tangential, spec.damping)
+    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping)
+    lay = spec.layout()
     PP_HIST = spec.tangential == "mindlin"
     PW_HIST = spec.wall_tangential == "mindlin"
     PP_TANG = spec.tangential != "none"
@@ -218,6 +260,14 @@ def build_contact_pass(spec: ContactSpec):
     ROLLING = spec.rolling
     LEDGER = spec.ledger
     PER_PARTICLE = spec.particle_energy
+    TRACK = LEDGER or spec.mindlin          # contacts keep a touch flag and a history row
+    H_FT = lay.get("tangential_spring_force", (0, 0))[0]
+    H_ET = lay.get("tangential_spring_energy", (0, 0))[0]
+    H_N = lay.get("previous_normal", (0, 0))[0]
+    H_FDN = lay.get("previous_normal_damping", (0, 0))[0]
+    H_FD = lay.get("previous_tangential", (0, 0))[0]
+    H_SL = lay.get("previous_sliding", (0, 0))[0]
+    WIDTH = spec.history_width
 
     @njit(parallel=spec.parallel, fastmath=FASTMATH)
     def contact_pass(position, velocity, velocity_pred, spin, spin_pred, radius, mass, material,
@@ -272,14 +322,48 @@ def build_contact_pass(spec: ContactSpec):
                     sum_r = ri + rj
                     dist2 = dx * dx + dy * dy + dz * dz
                     if dist2 >= sum_r * sum_r:
-                        if PP_HIST:
+                        if TRACK:
                             if touch[p]:
                                 if LEDGER:
-                                    l_sep += hist[p, H_ET]
+                                    # the contact ended during this step: the second half of
+                                    # the trapezoid of its last forces, then release its spring
+                                    pnx = hist[p, H_N]
+                                    pny = hist[p, H_N + 1]
+                                    pnz = hist[p, H_N + 2]
+                                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
+                                    bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
+                                    dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
+                                    doy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
+                                    doz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
+                                    psx = 0.0
+                                    psy = 0.0
+                                    psz = 0.0
+                                    e_old = 0.0
+                                    if PP_HIST:
+                                        psx = hist[p, H_FT]
+                                        psy = hist[p, H_FT + 1]
+                                        psz = hist[p, H_FT + 2]
+                                        e_old = hist[p, H_ET]
+                                    d_nd, d_td, d_fr, d_se = pp_inc(
+                                        pnx, pny, pnz, hist[p, H_FDN], hist[p, H_FD], hist[p, H_FD + 1],
+                                        hist[p, H_FD + 2], hist[p, H_SL], psx, psy, psz, dox, doy, doz,
+                                        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
+                                        0.0, 0.0, 0.0, 0.0)
+                                    released = e_old + d_se
+                                    l_nd += d_nd
+                                    l_td += d_td
+                                    l_fr += d_fr
+                                    l_sep += released
                                     if PER_PARTICLE:
-                                        dissipation[c, i, PP_SEPARATION] += 0.5 * hist[p, H_ET]
-                                        dissipation[c, j, PP_SEPARATION] += 0.5 * hist[p, H_ET]
-                                for k in range(4):
+                                        dissipation[c, i, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                                        dissipation[c, j, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                                        dissipation[c, i, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                                        dissipation[c, j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                                        dissipation[c, i, PP_FRICTION] += 0.5 * d_fr
+                                        dissipation[c, j, PP_FRICTION] += 0.5 * d_fr
+                                        dissipation[c, i, PP_SEPARATION] += 0.5 * released
+                                        dissipation[c, j, PP_SEPARATION] += 0.5 * released
+                                for k in range(WIDTH):
                                     hist[p, k] = 0.0
                                 touch[p] = 0
                         if record:
@@ -295,35 +379,68 @@ def build_contact_pass(spec: ContactSpec):
                     r_eff = ri * rj / sum_r
                     m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
                     # relative velocity at the contact: arms -R_i n (on i) and +R_j n (on j)
-                    cix, ciy, ciz = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
-                    cjx, cjy, cjz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], nx, ny, nz)
-                    vhx = velocity[i, 0] - velocity[j, 0] - ri * cix - rj * cjx
-                    vhy = velocity[i, 1] - velocity[j, 1] - ri * ciy - rj * cjy
-                    vhz = velocity[i, 2] - velocity[j, 2] - ri * ciz - rj * cjz
-                    cix, ciy, ciz = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
-                    cjx, cjy, cjz = cross3(spin_pred[j, 0], spin_pred[j, 1], spin_pred[j, 2], nx, ny, nz)
-                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ri * cix - rj * cjx
-                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ri * ciy - rj * cjy
-                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - ri * ciz - rj * cjz
-                    sx = 0.0
-                    sy = 0.0
-                    sz = 0.0
+                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
+                    bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], nx, ny, nz)
+                    dsx = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
+                    dsy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
+                    dsz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
+                    ax, ay, az = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
+                    bx, by, bz = cross3(spin_pred[j, 0], spin_pred[j, 1], spin_pred[j, 2], nx, ny, nz)
+                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ri * ax - rj * bx
+                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ri * ay - rj * by
+                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - ri * az - rj * bz
+                    psx = 0.0
+                    psy = 0.0
+                    psz = 0.0
                     if PP_HIST:
-                        sx = hist[p, 0]
-                        sy = hist[p, 1]
-                        sz = hist[p, 2]
-                    (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se,
+                        psx = hist[p, H_FT]
+                        psy = hist[p, H_FT + 1]
+                        psz = hist[p, H_FT + 2]
+                    (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
                      sliding) = pp(nx, ny, nz, overlap, r_eff, m_eff, table[mi, mj, P_E],
                                    table[mi, mj, P_G], table[mi, mj, P_MU], table[mi, mj, P_DN],
-                                   table[mi, mj, P_DT], vhx, vhy, vhz, vpx, vpy, vpz,
-                                   sx, sy, sz, dt)
-                    if PP_HIST:
-                        hist[p, 0] = nsx
-                        hist[p, 1] = nsy
-                        hist[p, 2] = nsz
-                        touch[p] = 1
-                        if LEDGER:
+                                   table[mi, mj, P_DT], dsx, dsy, dsz, vpx, vpy, vpz,
+                                   psx, psy, psz)
+                    if LEDGER:
+                        pnx = hist[p, H_N]
+                        pny = hist[p, H_N + 1]
+                        pnz = hist[p, H_N + 2]
+                        ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
+                        bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
+                        dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
+                        doy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
+                        doz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
+                        d_nd, d_td, d_fr, d_se = pp_inc(
+                            pnx, pny, pnz, hist[p, H_FDN], hist[p, H_FD], hist[p, H_FD + 1],
+                            hist[p, H_FD + 2], hist[p, H_SL], psx, psy, psz, dox, doy, doz,
+                            nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
+                            dsx, dsy, dsz, slip_work)
+                        hist[p, H_N] = nx
+                        hist[p, H_N + 1] = ny
+                        hist[p, H_N + 2] = nz
+                        hist[p, H_FDN] = fdn
+                        hist[p, H_FD] = fdx
+                        hist[p, H_FD + 1] = fdy
+                        hist[p, H_FD + 2] = fdz
+                        hist[p, H_SL] = 1.0 if sliding else 0.0
+                        if PP_HIST:
                             hist[p, H_ET] += d_se
+                        l_nd += d_nd
+                        l_td += d_td
+                        l_fr += d_fr
+                        if PER_PARTICLE:
+                            dissipation[c, i, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                            dissipation[c, j, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                            dissipation[c, i, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                            dissipation[c, j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                            dissipation[c, i, PP_FRICTION] += 0.5 * d_fr
+                            dissipation[c, j, PP_FRICTION] += 0.5 * d_fr
+                    if PP_HIST:
+                        hist[p, H_FT] = nsx
+                        hist[p, H_FT + 1] = nsy
+                        hist[p, H_FT + 2] = nsz
+                    if TRACK:
+                        touch[p] = 1
                     fx = fn * nx + ftx
                     fy = fn * ny + fty
                     fz = fn * nz + ftz
@@ -346,17 +463,6 @@ def build_contact_pass(spec: ContactSpec):
                         s = table[mi, mj, P_MUR] * fn_el
                         roll[i] += s
                         roll[j] += s
-                    if LEDGER:
-                        l_nd += d_nd
-                        l_td += d_td
-                        l_fr += d_fr
-                        if PER_PARTICLE:
-                            dissipation[c, i, 0] += 0.5 * d_nd
-                            dissipation[c, j, 0] += 0.5 * d_nd
-                            dissipation[c, i, 1] += 0.5 * d_td
-                            dissipation[c, j, 1] += 0.5 * d_td
-                            dissipation[c, i, 2] += 0.5 * d_fr
-                            dissipation[c, j, 2] += 0.5 * d_fr
                     ratio = overlap / (ri if ri < rj else rj)
                     if not (ratio <= max_ov):
                         max_ov = ratio
@@ -367,7 +473,7 @@ def build_contact_pass(spec: ContactSpec):
                         if sliding:
                             n_slide += 1
                         s_en += hertz_energy(overlap, math.sqrt(r_eff * overlap), table[mi, mj, P_E])
-                        if PP_HIST:
+                        if PP_HIST and LEDGER:
                             s_et += hist[p, H_ET]
                     if record:
                         rec[p, R_FN] = fn
@@ -395,13 +501,41 @@ def build_contact_pass(spec: ContactSpec):
                 dz = rz - s1 * wall_axis1[w, 2] - s2 * wall_axis2[w, 2]
                 dist2 = dx * dx + dy * dy + dz * dz
                 if h <= 0.0 or dist2 >= ri * ri:
-                    if PW_HIST:
+                    if TRACK:
                         if wtouch[q]:
                             if LEDGER:
-                                l_sep += whist[q, H_ET]
+                                pnx = whist[q, H_N]
+                                pny = whist[q, H_N + 1]
+                                pnz = whist[q, H_N + 2]
+                                ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
+                                dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
+                                doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
+                                doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
+                                psx = 0.0
+                                psy = 0.0
+                                psz = 0.0
+                                e_old = 0.0
+                                if PW_HIST:
+                                    psx = whist[q, H_FT]
+                                    psy = whist[q, H_FT + 1]
+                                    psz = whist[q, H_FT + 2]
+                                    e_old = whist[q, H_ET]
+                                d_nd, d_td, d_fr, d_se = pw_inc(
+                                    pnx, pny, pnz, whist[q, H_FDN], whist[q, H_FD], whist[q, H_FD + 1],
+                                    whist[q, H_FD + 2], whist[q, H_SL], psx, psy, psz, dox, doy, doz,
+                                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
+                                    0.0, 0.0, 0.0, 0.0)
+                                released = e_old + d_se
+                                l_nd += d_nd
+                                l_td += d_td
+                                l_fr += d_fr
+                                l_sep += released
                                 if PER_PARTICLE:
-                                    dissipation[c, i, PP_SEPARATION] += whist[q, H_ET]
-                            for k in range(4):
+                                    dissipation[c, i, PP_NORMAL_DAMPING] += d_nd
+                                    dissipation[c, i, PP_TANGENTIAL_DAMPING] += d_td
+                                    dissipation[c, i, PP_FRICTION] += d_fr
+                                    dissipation[c, i, PP_SEPARATION] += released
+                            for k in range(WIDTH):
                                 whist[q, k] = 0.0
                             wtouch[q] = 0
                     if record:
@@ -420,32 +554,61 @@ def build_contact_pass(spec: ContactSpec):
                 overlap = ri - dist
                 mi = material[i]
                 mw = wall_material[w]
-                cix, ciy, ciz = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
-                vhx = velocity[i, 0] - ri * cix - wall_velocity[w, 0]
-                vhy = velocity[i, 1] - ri * ciy - wall_velocity[w, 1]
-                vhz = velocity[i, 2] - ri * ciz - wall_velocity[w, 2]
-                cix, ciy, ciz = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
-                vpx = velocity_pred[i, 0] - ri * cix - wall_velocity[w, 0]
-                vpy = velocity_pred[i, 1] - ri * ciy - wall_velocity[w, 1]
-                vpz = velocity_pred[i, 2] - ri * ciz - wall_velocity[w, 2]
-                sx = 0.0
-                sy = 0.0
-                sz = 0.0
+                ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
+                dsx = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
+                dsy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
+                dsz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
+                ax, ay, az = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
+                vpx = velocity_pred[i, 0] - ri * ax - wall_velocity[w, 0]
+                vpy = velocity_pred[i, 1] - ri * ay - wall_velocity[w, 1]
+                vpz = velocity_pred[i, 2] - ri * az - wall_velocity[w, 2]
+                psx = 0.0
+                psy = 0.0
+                psz = 0.0
                 if PW_HIST:
-                    sx = whist[q, 0]
-                    sy = whist[q, 1]
-                    sz = whist[q, 2]
-                (fn, ftx, fty, ftz, nsx, nsy, nsz, fn_el, d_nd, d_td, d_fr, d_se,
+                    psx = whist[q, H_FT]
+                    psy = whist[q, H_FT + 1]
+                    psz = whist[q, H_FT + 2]
+                (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
                  sliding) = pw(nx, ny, nz, overlap, ri, mass[i], table[mi, mw, P_E],
                                table[mi, mw, P_G], table[mi, mw, P_MU], table[mi, mw, P_DN],
-                               table[mi, mw, P_DT], vhx, vhy, vhz, vpx, vpy, vpz, sx, sy, sz, dt)
-                if PW_HIST:
-                    whist[q, 0] = nsx
-                    whist[q, 1] = nsy
-                    whist[q, 2] = nsz
-                    wtouch[q] = 1
-                    if LEDGER:
+                               table[mi, mw, P_DT], dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
+                if LEDGER:
+                    pnx = whist[q, H_N]
+                    pny = whist[q, H_N + 1]
+                    pnz = whist[q, H_N + 2]
+                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
+                    dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
+                    doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
+                    doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
+                    d_nd, d_td, d_fr, d_se = pw_inc(
+                        pnx, pny, pnz, whist[q, H_FDN], whist[q, H_FD], whist[q, H_FD + 1],
+                        whist[q, H_FD + 2], whist[q, H_SL], psx, psy, psz, dox, doy, doz,
+                        nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
+                        dsx, dsy, dsz, slip_work)
+                    whist[q, H_N] = nx
+                    whist[q, H_N + 1] = ny
+                    whist[q, H_N + 2] = nz
+                    whist[q, H_FDN] = fdn
+                    whist[q, H_FD] = fdx
+                    whist[q, H_FD + 1] = fdy
+                    whist[q, H_FD + 2] = fdz
+                    whist[q, H_SL] = 1.0 if sliding else 0.0
+                    if PW_HIST:
                         whist[q, H_ET] += d_se
+                    l_nd += d_nd
+                    l_td += d_td
+                    l_fr += d_fr
+                    if PER_PARTICLE:
+                        dissipation[c, i, PP_NORMAL_DAMPING] += d_nd
+                        dissipation[c, i, PP_TANGENTIAL_DAMPING] += d_td
+                        dissipation[c, i, PP_FRICTION] += d_fr
+                if PW_HIST:
+                    whist[q, H_FT] = nsx
+                    whist[q, H_FT + 1] = nsy
+                    whist[q, H_FT + 2] = nsz
+                if TRACK:
+                    wtouch[q] = 1
                 fx = fn * nx + ftx
                 fy = fn * ny + fty
                 fz = fn * nz + ftz
@@ -467,14 +630,6 @@ def build_contact_pass(spec: ContactSpec):
                     torque[i, 2] -= ri * qz
                 if ROLLING:
                     roll[i] += table[mi, mw, P_MUR] * fn_el
-                if LEDGER:
-                    l_nd += d_nd
-                    l_td += d_td
-                    l_fr += d_fr
-                    if PER_PARTICLE:
-                        dissipation[c, i, 0] += d_nd
-                        dissipation[c, i, 1] += d_td
-                        dissipation[c, i, 2] += d_fr
                 ratio = overlap / ri
                 if not (ratio <= max_ov):
                     max_ov = ratio
@@ -485,7 +640,7 @@ def build_contact_pass(spec: ContactSpec):
                     if sliding:
                         n_slide += 1
                     s_en += hertz_energy(overlap, math.sqrt(ri * overlap), table[mi, mw, P_E])
-                    if PW_HIST:
+                    if PW_HIST and LEDGER:
                         s_et += whist[q, H_ET]
                 if record:
                     wrec[q, R_FN] = fn
