@@ -142,14 +142,16 @@ def reduce_chunks(acc_force, acc_torque, acc_roll, rolling):
 
 
 @njit(**LEAF)
-def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_force, wall_stiffness,
-                     wall_target, wall_relax, wall_max_speed, dt):
+def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, wall_force,
+                     wall_stiffness, wall_target, wall_relax, wall_max_speed, dt):
     """Velocity of each servo wall for the next drift, from the loads at the current step.
 
     The wall moves along its normal n (into the sample) to bring the compressive load
     F_c = F_(wall->particles) . n to the target: v = alpha (F_target - F_c) / (k dt), where k is
     the summed normal stiffness of its current contacts (PFC's servo with an adaptive gain) and
-    alpha the relaxation per step; the speed is capped at ``wall_max_speed``.
+    alpha the relaxation per step; the speed is capped at ``wall_max_speed``. A prescribed
+    in-plane velocity (``wall_base_velocity``, e.g. a cap travelling with the upper half of a
+    shear box) is added.
     """
     for w in range(wall_mode.shape[0]):
         if wall_mode[w] != 2:
@@ -167,7 +169,7 @@ def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_force, wall_sti
         elif speed < -vmax:
             speed = -vmax
         for k in range(3):
-            wall_velocity[w, k] = speed * wall_normal[w, k]
+            wall_velocity[w, k] = wall_base_velocity[w, k] + speed * wall_normal[w, k]
 
 
 def check_courant(courant: float) -> None:

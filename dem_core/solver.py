@@ -80,6 +80,7 @@ class WallState(NamedTuple):
     normal: np.ndarray
     half: np.ndarray
     velocity: np.ndarray
+    base_velocity: np.ndarray
     material: np.ndarray
     mode: np.ndarray
     target: np.ndarray
@@ -133,8 +134,8 @@ def build_stepper(spec: ContactSpec):
         n_wall = W.center.shape[0]
         for s in range(n_steps):
             if not (resume and s == 0):
-                servo_velocities(W.mode, W.normal, W.velocity, W.force, W.stiffness, W.target,
-                                 W.relax, W.max_speed, dt)
+                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force,
+                                 W.stiffness, W.target, W.relax, W.max_speed, dt)
                 opening_kick_drift(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
                                    P.force, P.torque, P.roll_torque, P.inv_mass, P.inv_inertia,
                                    gravity, dt, P.ref_position, K.chunk_lo, K.chunk_hi, K.disp)
@@ -234,6 +235,12 @@ def _wall_loads(W, acc_wall, dt):
             work += 0.5 * (W.force[w, k] + f_new) * W.velocity[w, k] * dt
             W.force[w, k] = f_new
         W.work[w] += work
+
+
+def _in_plane(wall):
+    n = wall.axes()[0]
+    v = np.asarray(wall.velocity, dtype=np.float64)
+    return v - np.dot(v, n) * n
 
 
 def _c(a, dtype=np.float64):
@@ -392,6 +399,7 @@ class Simulation:
             normal=_c([a[0] for a in axes]).reshape(nw, 3),
             half=_c([w.half_extents for w in self.walls]).reshape(nw, 2),
             velocity=_c([w.velocity if w.motion == "velocity" else (0, 0, 0) for w in self.walls]).reshape(nw, 3),
+            base_velocity=_c([_in_plane(w) if w.motion == "servo" else (0, 0, 0) for w in self.walls]).reshape(nw, 3),
             material=_c([index[w.material] for w in self.walls], np.int64).reshape(nw),
             mode=_c([MOTION_MODES[w.motion] for w in self.walls], np.int64).reshape(nw),
             target=_c([w.target() for w in self.walls]).reshape(nw),
@@ -725,10 +733,17 @@ class Simulation:
         self.W.mode[w] = MOTION_MODES["fixed"]
         self.W.velocity[w] = 0.0
 
-    def set_wall_servo(self, name: str, target_force: float, relax=None, max_speed=None) -> None:
-        """Servo a wall along its normal to hold ``target_force`` [N] (compressive load)."""
+    def set_wall_servo(self, name: str, target_force: float, relax=None, max_speed=None,
+                       in_plane_velocity=None) -> None:
+        """Servo a wall along its normal to hold ``target_force`` [N] (compressive load).
+
+        ``in_plane_velocity`` [m/s] is a prescribed velocity added to the servo motion (its
+        component along the normal is removed).
+        """
         w = self._wall(name)
         self.W.mode[w] = MOTION_MODES["servo"]
+        v = np.zeros(3) if in_plane_velocity is None else _c(in_plane_velocity)
+        self.W.base_velocity[w] = v - np.dot(v, self.W.normal[w]) * self.W.normal[w]
         self.W.target[w] = float(target_force)
         if relax is not None:
             self.W.relax[w] = float(relax)

@@ -69,9 +69,21 @@ def main(argv=None):
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("verify", help="run the particle-level benchmark suite (Chung & Ooi 2011) and print a table")
-    p.add_argument("--courant", type=float, default=None, help="Courant number (default: the suite's, 0.05)")
+    p.add_argument("--courant", type=float, default=None, help="Courant number (default: the suite's)")
     p.add_argument("--quick", action="store_true", help="fewer impact angles and speeds")
     p.set_defaults(func=cmd_verify)
+
+    # command groups living in their own modules: each has register(subparsers)
+    import importlib
+
+    for name in ("grainlab._cmd_shear", "grainlab._cmd_analysis", "grainlab._cmd_bench", "grainlab._cmd_sweep"):
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+            continue
+        mod.register(sub)
 
     args = parser.parse_args(argv)
     return args.func(args)
