@@ -362,21 +362,21 @@ def read_state_csv(path, radius=None):
     """
     if not os.path.exists(path):
         raise SceneError(f"particles.file = {path!r}: no such file")
-    header = []
     with open(path) as fh:
-        for line in fh:
-            if line.startswith("#"):
-                header.append(line)
-            else:
-                break
-    names = None
-    with open(path) as fh:
-        for line in fh:
-            if not line.startswith("#"):
-                names = [c.strip() for c in line.split(",")]
-                break
-    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=1 if names and not _isnum(names[0]) else 0, ndmin=2)
-    cols = names if names and not _isnum(names[0]) else ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"][:data.shape[1]]
+        lines = fh.readlines()
+    header = [ln for ln in lines if ln.startswith("#")]
+    body = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    if not body:
+        raise SceneError(f"{path}: no data rows")
+    first = [c.strip() for c in body[0].split(",")]
+    if not _isnum(first[0]):
+        cols, body = first, body[1:]
+    else:
+        cols = ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"][:len(first)]
+    try:
+        data = np.loadtxt(body, delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise SceneError(f"{path}: bad number in the data rows ({exc})") from None
     col = {c: k for k, c in enumerate(cols)}
     for req in ("x", "y", "z"):
         if req not in col:
