@@ -45,6 +45,7 @@ SCHEMA = {
     "wall_force_tangential": (("time", "wall", "xyz"), "N",
                               "tangential (friction) part of the force the particles exert on each wall", F8),
     "wall_work": (("time", "wall"), "J", "cumulative work done by each wall on the particles", F8),
+    "wall_impulse": (("time", "wall", "xyz"), "N s", "cumulative impulse of each wall on the particles", F8),
     "wall_contact_count": (("time", "wall"), "1", "number of particles touching each wall", I4),
     # ---- static
     "radius": (("particle",), "m", "particle radius", F8),
@@ -217,6 +218,7 @@ class RunWriter:
             "wall_force_normal": -W.force_normal.copy(),
             "wall_force_tangential": -W.force_tangential.copy(),
             "wall_work": W.work.copy(), "wall_contact_count": W.contacts.copy(),
+            "wall_impulse": W.impulse.copy(),
         }
         for t in TERMS:
             row[f"energy_{t}"] = e[t]

@@ -31,7 +31,7 @@ NUM = (int, float)
 VEC3 = "vec3"
 
 SCHEMA = {
-    "scene": {"title": str, "description": str, "preset": str},
+    "scene": {"title": str, "description": str, "preset": str, "kind": str},
     "simulation": {"duration": NUM, "courant": NUM, "dt": NUM, "gravity": VEC3, "threads": int,
                    "skin": NUM, "seed": int},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
@@ -46,12 +46,22 @@ SCHEMA = {
     "generate": {"kind": str, "count": int, "radius": NUM, "radius_max": NUM,
                  "lower": VEC3, "upper": VEC3, "seed": int, "velocity": VEC3},
     "box": {"lower": VEC3, "upper": VEC3, "material": str, "open_top": bool},
+    "shear_box": {"length": NUM, "width": NUM, "lower_height": NUM, "upper_height": NUM,
+                  "rim_width": NUM, "wall_material": str, "particle_material": str},
+    "sample": {"count": int, "radius": NUM, "grading": list, "seed": int,
+               "preparation_friction": NUM, "column_fill": NUM},
+    "protocol": {"normal_stress": NUM, "shear_speed": NUM, "target_displacement": NUM,
+                 "max_inertial_number": NUM, "consolidation_tolerance": NUM, "kinetic_ratio": NUM,
+                 "deposition_kinetic_ratio": NUM, "preparation_courant": NUM, "servo_relax": NUM,
+                 "servo_max_speed": NUM, "samples": int, "frames": int, "max_deposition_time": NUM,
+                 "max_consolidation_time": NUM, "shear_samples": int},
     "walls": {"name": str, "center": VEC3, "normal": VEC3, "axis": VEC3, "half_extents": list,
               "material": str, "motion": str, "velocity": VEC3, "target_force": NUM,
               "target_stress": NUM, "area": NUM, "servo_relax": NUM, "servo_max_speed": NUM,
               "group": str},
 }
 ARRAYS = ("materials", "interactions", "walls")
+SHEAR_TABLES = ("shear_box", "sample", "protocol")
 
 DEFAULTS = {
     "simulation": {"courant": 0.2, "gravity": [0.0, 0.0, -9.81], "threads": 1, "seed": 0},
@@ -125,8 +135,21 @@ def validate(data: dict) -> dict:
     for k, m in enumerate(data["materials"]):
         if "name" not in m:
             raise SceneError(f"materials[{k}].name: required")
-    if "particles" not in data:
-        raise SceneError("particles: a [particles] table is required")
+    kind = data.get("scene", {}).get("kind", "generic")
+    if kind not in ("generic", "shear_box"):
+        raise SceneError(f"scene.kind = {kind!r}: expected 'generic' or 'shear_box'")
+    if kind == "shear_box":
+        for t in ("shear_box", "sample", "protocol"):
+            if t not in data:
+                raise SceneError(f"{t}: a [{t}] table is required for scene.kind = 'shear_box'")
+        if "particles" in data or "box" in data or data.get("walls"):
+            raise SceneError("a shear_box scene builds its own particles and walls: remove [particles], [box] and [[walls]]")
+    else:
+        for t in SHEAR_TABLES:
+            if t in data:
+                raise SceneError(f"[{t}] belongs to shear-box scenes: set scene.kind = 'shear_box'")
+        if "particles" not in data:
+            raise SceneError("particles: a [particles] table is required")
     return data
 
 
@@ -203,6 +226,10 @@ class Scene:
         return scene
 
     # --------------------------------------------------------------- pieces
+    @property
+    def kind(self):
+        return self.data.get("scene", {}).get("kind", "generic")
+
     @property
     def title(self):
         return self.data.get("scene", {}).get("title", os.path.basename(self.source))

@@ -26,8 +26,8 @@ from numba import njit
 
 from . import neighbors as nb
 from ._config import FASTMATH
-from .contact.model import (N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FN, W_FT, W_K,
-                            W_NC, ContactSpec, build_contact_pass)
+from .contact.model import (N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FEL, W_FN, W_FT,
+                            W_K, W_NC, ContactSpec, build_contact_pass)
 from .errors import SceneError, SimulationError
 from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
 from .walls import MOTION_MODES
@@ -92,7 +92,9 @@ class WallState(NamedTuple):
     force_tangential: np.ndarray
     stiffness: np.ndarray
     contacts: np.ndarray
+    elastic_load: np.ndarray
     work: np.ndarray
+    impulse: np.ndarray
 
 
 class Work(NamedTuple):
@@ -134,7 +136,7 @@ def build_stepper(spec: ContactSpec):
         n_wall = W.center.shape[0]
         for s in range(n_steps):
             if not (resume and s == 0):
-                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force,
+                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.elastic_load,
                                  W.stiffness, W.target, W.relax, W.max_speed, dt)
                 opening_kick_drift(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
                                    P.force, P.torque, P.roll_torque, P.inv_mass, P.inv_inertia,
@@ -211,7 +213,12 @@ def build_stepper(spec: ContactSpec):
 
 @njit(fastmath=FASTMATH)
 def _wall_loads(W, acc_wall, dt):
-    """Sum the chunks' wall loads; boundary work of [n, n+1] by the trapezoid rule."""
+    """Sum the chunks' wall loads; boundary work and impulse of [n, n+1] by the trapezoid rule.
+
+    The velocity-Verlet kicks change the particles' momentum by exactly the trapezoid of the
+    forces, so the summed wall impulses equal the change of total momentum (minus gravity) to
+    round-off.
+    """
     n_chunks = acc_wall.shape[0]
     for w in range(W.center.shape[0]):
         k_sum = 0.0
@@ -224,15 +231,19 @@ def _wall_loads(W, acc_wall, dt):
                 ft += acc_wall[c, w, W_FT + k]
             W.force_normal[w, k] = fn
             W.force_tangential[w, k] = ft
+        f_el = 0.0
         for c in range(n_chunks):
             k_sum += acc_wall[c, w, W_K]
             n_c += acc_wall[c, w, W_NC]
+            f_el += acc_wall[c, w, W_FEL]
         W.stiffness[w] = k_sum
         W.contacts[w] = n_c
+        W.elastic_load[w] = f_el
         work = 0.0
         for k in range(3):
             f_new = W.force_normal[w, k] + W.force_tangential[w, k]
             work += 0.5 * (W.force[w, k] + f_new) * W.velocity[w, k] * dt
+            W.impulse[w, k] += 0.5 * (W.force[w, k] + f_new) * dt
             W.force[w, k] = f_new
         W.work[w] += work
 
@@ -408,7 +419,7 @@ class Simulation:
             ref_center=_c([w.center for w in self.walls]).reshape(nw, 3),
             force=np.zeros((nw, 3)), force_normal=np.zeros((nw, 3)),
             force_tangential=np.zeros((nw, 3)), stiffness=np.zeros(nw), contacts=np.zeros(nw),
-            work=np.zeros(nw))
+            elastic_load=np.zeros(nw), work=np.zeros(nw), impulse=np.zeros((nw, 3)))
         self.wall_index = {w.name: k for k, w in enumerate(self.walls)}
         self._check_inside()
         hw = self.spec.history_width
@@ -427,6 +438,8 @@ class Simulation:
                       kin=np.zeros((n_chunks, N_KIN)), disp=np.zeros(n_chunks), glob=np.zeros(4),
                       out=np.zeros(5))
         self.step = 0
+        self._time_base = 0.0
+        self._step_base = 0
         self.rebuilds = 0
         self.compile_seconds = 0.0
         self.wall_seconds = 0.0
@@ -547,8 +560,56 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     @property
     def time(self) -> float:
-        """Simulated time [s] (step count times dt, so it never drifts)."""
-        return self.step * self.dt
+        """Simulated time [s] (counted in steps since the last change of dt, so it never drifts)."""
+        return self._time_base + (self.step - self._step_base) * self.dt
+
+    def set_time_step(self, courant=None, dt=None) -> None:
+        """Change the time step between phases (dt = C x Rayleigh time, or dt itself).
+
+        Safe at any step boundary: velocity Verlet carries only v(n) and F(n) from one step
+        to the next, and the ledger's trapezoid of [n, n+1] uses the dt of that step.
+        """
+        from .integrate import check_courant
+
+        self._time_base = self.time
+        self._step_base = self.step
+        if dt is None:
+            check_courant(courant)
+            self.courant = float(courant)
+            self.dt = self.courant * self.rayleigh_time
+        else:
+            self.dt = float(dt)
+            self.courant = self.dt / self.rayleigh_time
+            if not (0 < self.courant <= 1.0):
+                raise SceneError(f"dt = {dt!r} s: must be positive and at most the Rayleigh time "
+                                 f"{self.rayleigh_time:.3e} s")
+
+    def set_friction(self, material_a: str, material_b: str, friction: float) -> None:
+        """Change the sliding friction of a material pair from the next step on.
+
+        The compiled model is fixed at construction (a pair built frictionless has no
+        tangential law), so a scene that changes friction must be built with its largest value.
+        """
+        from .contact.model import P_MU
+
+        idx = {m.name: k for k, m in enumerate(self.materials)}
+        a, b = idx[material_a], idx[material_b]
+        if friction > 0 and self.table[a, b, P_MU] == 0 and self._pair_law_absent(a, b):
+            raise SceneError(f"friction of ({material_a}, {material_b}) cannot be switched on: "
+                             "the scene was built without a tangential law for it")
+        self.table[a, b, P_MU] = friction
+        self.table[b, a, P_MU] = friction
+
+    def _pair_law_absent(self, a, b):
+        walls = {int(k) for k in self.W.material}
+        is_wall = a in walls or b in walls
+        return (self.spec.wall_tangential if is_wall else self.spec.tangential) == "none"
+
+    def move_wall(self, name: str, center) -> None:
+        """Place a wall's centre (a set-up move between phases: no work is booked)."""
+        w = self._wall(name)
+        self.W.center[w] = _c(center)
+        self._rebuild()
 
     def advance(self, n_steps: int, record: bool = False) -> None:
         """Advance ``n_steps`` steps; the last one is a sample step (energies are current).

@@ -49,9 +49,10 @@ N_STATE = 6
 # per-chunk per-step diagnostics: max overlap ratio and the pair that has it
 D_MAX_OVERLAP, D_I, D_J = range(3)
 N_DIAG = 3
-# per-wall accumulator columns: normal force (3), tangential force (3), stiffness, contacts
-W_FN, W_FT, W_K, W_NC = 0, 3, 6, 7
-N_WALLACC = 8
+# per-wall accumulator columns: normal force (3), tangential force (3), stiffness, contacts,
+# elastic load along the wall normal (the servo's control variable)
+W_FN, W_FT, W_K, W_NC, W_FEL = 0, 3, 6, 7, 8
+N_WALLACC = 9
 # per-particle dissipation shares (energy maps)
 PP_NORMAL_DAMPING, PP_TANGENTIAL_DAMPING, PP_FRICTION, PP_ROLLING, PP_SEPARATION = range(5)
 N_PP = 5
@@ -623,6 +624,8 @@ def build_contact_pass(spec: ContactSpec):
                 wacc[w, W_FT + 2] += ftz
                 wacc[w, W_K] += hertz_tangent_stiffness(math.sqrt(ri * overlap), table[mi, mw, P_E])
                 wacc[w, W_NC] += 1.0
+                wacc[w, W_FEL] += fn_el * (nx * wall_normal[w, 0] + ny * wall_normal[w, 1]
+                                           + nz * wall_normal[w, 2])
                 if PW_TANG:
                     qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
                     torque[i, 0] -= ri * qx

@@ -1,0 +1,1004 @@
+"""Throughput benchmark of the step loop (``grainlab bench``): measurement only.
+
+What is measured, on the paper's chrome-steel spheres (R = 0.992 mm, rho = 7800 kg/m^3,
+G = 79 GPa, nu = 0.28) in a closed steel box, mu = 0.096 on spheres and walls, e = 0.9,
+Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
+
+* throughput: particle-steps/s and contact-steps/s of ``Simulation.advance`` (median of
+  ``repeats`` runs of ``steps`` steps after ``warmup`` steps), for every configuration
+  (threads x ledger on/off) of a state;
+* the time split of one step, timed pass by pass on the live state with an instrumented copy
+  of the step loop (``_instrumented_steps``): contact detection (``Simulation._rebuild``, per
+  call and amortised over the observed rebuild interval), forces (the contact pass with the
+  ledger off), ledger (contact pass ledger on minus ledger off, same state, same threads),
+  integration (``opening_kick_drift`` + ``closing_kick``), chunk reduction and loop glue (the
+  rest of the measured step), output (``RunWriter.sample`` / ``frame`` to a temporary file, per
+  call and at a stated cadence);
+* compile time: ``Simulation.compile_seconds`` of every configuration, and the time to the
+  first step of a fresh process with an empty Numba cache (``NUMBA_CACHE_DIR`` set to a new
+  directory) and with that cache warm;
+* the per-particle cost at ~3,000 / 11,700 / 100,000 (and optionally 1,000,000) particles.
+
+Fair ratios on a noisy, shared machine: all configurations of one state live in one process
+and are advanced in lockstep (the same number of steps, in a rotating order), so that ledger
+on/off and 1/2-thread ratios compare the same physical state measured in the same epoch of
+machine load. Numba's thread count is set to each simulation's ``threads`` before each of its
+calls (it can only be lowered below ``NUMBA_NUM_THREADS``, which the worker process sets).
+Each state runs in a fresh worker subprocess (``python -m dem_core.bench worker ...``), which
+also bounds the memory of the large states.
+
+Large states are made by tiling the 11,700-particle packing in x and y: copy k (kx, ky) is the
+packing shifted by (kx Lx, ky Ly, 0), velocities and spins copied, and the box is enlarged to
+(nx Lx, ny Ly, H) with its six walls. The local structure (contacts per particle, Verlet pairs
+per particle) is that of the reference packing, which a per-particle cost comparison needs; the
+interior seams replace the former side walls by free faces (no image overlaps another: the
+seam check in the report counts image pairs closer than 2R).
+
+Nothing here changes the solver; the instrumented step calls the solver's own compiled passes
+with the arguments ``solver.build_stepper`` passes them (``_pass_args``).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+# ---------------------------------------------------------------------------- the reference scene
+RADIUS = 0.992e-3          # [m]
+DENSITY = 7800.0           # [kg/m^3]
+SHEAR_MODULUS = 79.0e9     # [Pa]
+POISSON = 0.28             # [1]
+FRICTION = 0.096           # [1] spheres and walls
+RESTITUTION = 0.9          # [1]
+DT = 1.0e-7                # [s]
+GRAVITY = (0.0, 0.0, -9.81)
+REFERENCE_FILES = ("dense_3000.csv", "dense_11700.csv")
+ACCEPTANCE_STATE = "dense_11700"
+TILE_SOURCE = "dense_11700.csv"
+ACCEPTANCE = {"one_thread_mps": 6.0, "two_thread_mps": 10.0, "ledger_overhead": 0.25,
+              "scaling_ratio": 1.5}
+LIGGGHTS = {"one_thread_mps": (5.1, 5.9), "two_thread_mps": (8.7, 9.9)}
+# output cadence used for the "output" share: `grainlab run` writes 500 samples and 10 frames
+# per run; for a run of 1e6 steps (0.1 s at dt = 1e-7 s) that is a sample every 2,000 steps
+# and a frame every 100,000 steps
+OUTPUT_CADENCE = {"sample_every": 2000, "frame_every": 100000}
+LEDGER_MODES = {"on": (True, True), "off": (False, False), "on-nopp": (True, False)}
+
+
+@dataclass
+class Protocol:
+    """How long each configuration runs (all in steps)."""
+
+    warmup: int = 200          # steps before timing (after the construction's compile)
+    repeats: int = 5           # timed advance() calls; the median is reported
+    steps: int = 500           # steps per timed call
+    split_blocks: int = 4      # blocks of (advance(split_steps) timed, split_steps instrumented)
+    split_steps: int = 50
+    rebuild_repeats: int = 5   # timed Simulation._rebuild() calls
+    output: bool = True        # time RunWriter.sample / frame (1-thread, ledger-on simulation)
+    sample_repeats: int = 64
+
+
+@dataclass
+class Config:
+    threads: int
+    ledger: str = "on"         # "on" | "off" | "on-nopp" (ledger on, per-particle shares off)
+
+    @property
+    def key(self) -> str:
+        return f"t{self.threads}-{self.ledger}"
+
+
+# ---------------------------------------------------------------------------- states
+def repo_root() -> str:
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def reference_dir() -> str | None:
+    """Where the reference packings live: $GRAINLAB_BENCH_DATA, <repo>/shared/bench, /work/shared/bench."""
+    cands = [os.environ.get("GRAINLAB_BENCH_DATA", ""), os.path.join(repo_root(), "shared", "bench"),
+             os.path.join(os.path.dirname(repo_root()), "shared", "bench"), "/work/shared/bench"]
+    for d in cands:
+        if d and all(os.path.exists(os.path.join(d, f)) for f in REFERENCE_FILES):
+            return d
+    return None
+
+
+def load_state(path: str) -> dict:
+    """A state file (see ``scene.read_state_csv``) with its box ``0<x,y<L`` and lid ``0<z<H``."""
+    from .errors import SceneError
+    from .scene import header_value, read_state_csv
+
+    pos, rad, vel, spin = read_state_csv(path)
+    lid = header_value(path, r"0<z<([0-9.eE+-]+)")
+    side = header_value(path, r"0<x,y<([0-9.eE+-]+)")
+    if lid is None:
+        raise SceneError(f"{path}: no lid height '0<z<H' in the header")
+    if side is None:
+        side = 0.060
+    n = pos.shape[0]
+    return {"name": os.path.splitext(os.path.basename(path))[0], "source": os.path.abspath(path),
+            "position": pos, "radius": rad,
+            "velocity": np.zeros((n, 3)) if vel is None else vel,
+            "spin": np.zeros((n, 3)) if spin is None else spin,
+            "box": (float(side), float(side), float(lid)), "tiles": (1, 1)}
+
+
+def tile_state(state: dict, nx: int, ny: int) -> dict:
+    """The packing repeated nx x ny times in x and y (shifted by the box size), box enlarged.
+
+    Returns a new state dict with ``seam_overlaps`` (image pairs closer than R_i + R_j across an
+    interior seam; 0 means the tiling created no contact that the packing did not have).
+    """
+    lx, ly, lz = state["box"]
+    shifts = np.array([(kx * lx, ky * ly, 0.0) for kx in range(nx) for ky in range(ny)])
+    reps = shifts.shape[0]
+    pos = (state["position"][None, :, :] + shifts[:, None, :]).reshape(-1, 3)
+    out = {"name": f"{state['name']}_x{nx}x{ny}", "source": state["source"],
+           "position": np.ascontiguousarray(pos),
+           "radius": np.tile(state["radius"], reps),
+           "velocity": np.tile(state["velocity"], (reps, 1)),
+           "spin": np.tile(state["spin"], (reps, 1)),
+           "box": (nx * lx, ny * ly, lz), "tiles": (nx, ny)}
+    out["seam_overlaps"] = seam_overlaps(out, lx, ly)
+    return out
+
+
+def seam_overlaps(state: dict, lx: float, ly: float) -> int:
+    """Pairs of spheres closer than R_i + R_j across an interior seam x = k lx or y = k ly."""
+    from scipy.spatial import cKDTree
+
+    pos, rad = state["position"], state["radius"]
+    nx, ny = state["tiles"]
+    reach = 2.0 * float(rad.max())
+    fx = np.mod(pos[:, 0], lx)
+    fy = np.mod(pos[:, 1], ly)
+    near = np.minimum(fx, lx - fx) < reach
+    near |= np.minimum(fy, ly - fy) < reach
+    sel = np.flatnonzero(near)
+    if sel.size < 2 or nx * ny == 1:
+        return 0
+    tree = cKDTree(pos[sel])
+    pairs = tree.query_pairs(reach, output_type="ndarray")
+    if pairs.size == 0:
+        return 0
+    a, b = sel[pairs[:, 0]], sel[pairs[:, 1]]
+    d = np.linalg.norm(pos[a] - pos[b], axis=1)
+    touching = d < rad[a] + rad[b]
+    # across a seam: the two lie in different tiles
+    ta = np.floor(pos[a, 0] / lx) * ny + np.floor(pos[a, 1] / ly)
+    tb = np.floor(pos[b, 0] / lx) * ny + np.floor(pos[b, 1] / ly)
+    return int(np.count_nonzero(touching & (ta != tb)))
+
+
+def tiles_for(target: int, n_source: int) -> tuple:
+    """The square tiling (k, k) whose particle count is closest to ``target``."""
+    k = max(1, int(round(math.sqrt(target / n_source))))
+    return k, k
+
+
+def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
+    """The benchmark's ``Simulation`` of a state (see the module docstring for the parameters)."""
+    from . import Interaction, Material, Simulation, box_walls
+
+    led, per_particle = LEDGER_MODES[ledger]
+    sphere = Material.from_shear_modulus("chrome_steel", DENSITY, SHEAR_MODULUS, POISSON)
+    wall = Material.from_shear_modulus("steel_wall", DENSITY, SHEAR_MODULUS, POISSON)
+    return Simulation(position=state["position"], radius=state["radius"],
+                      velocity=state["velocity"], spin=state["spin"],
+                      particle_material="chrome_steel", materials=[sphere, wall],
+                      walls=box_walls([0.0, 0.0, 0.0], state["box"], "steel_wall"),
+                      interactions=[Interaction(friction=FRICTION, restitution=RESTITUTION)],
+                      tangential="mindlin", dt=DT, gravity=GRAVITY, threads=threads,
+                      ledger=led, particle_energy=per_particle)
+
+
+# ---------------------------------------------------------------------------- instrumented step
+def _pass_args(sim):
+    """Arguments of the compiled passes exactly as ``solver.build_stepper``'s loop passes them
+    on a non-sample, non-record step: (contact pass, opening kick-drift, closing kick)."""
+    P, C, WP, W, K = sim.P, sim.C, sim.WP, sim.W, sim.K
+    contact = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius, P.mass,
+               P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
+               WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
+               W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
+               sim.table, sim.dt, False, False, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
+               K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+               K.ledger, K.state, K.diag, K.dissipation)
+    opening = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
+               P.roll_torque, P.inv_mass, P.inv_inertia, sim.gravity, sim.dt, P.ref_position,
+               K.chunk_lo, K.chunk_hi, K.disp)
+    closing = (P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
+               P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, sim.gravity,
+               sim.dt, sim.spec.rolling, False, False, K.chunk_lo, K.chunk_hi, K.kin,
+               K.dissipation)
+    return contact, opening, closing
+
+
+PASSES = ("servo", "opening_kick_drift", "verlet_test", "contact_pass", "reduce_chunks",
+          "wall_loads", "closing_kick")
+
+
+def _instrumented_steps(sim, n_steps: int) -> dict:
+    """Advance ``n_steps`` steps with the step loop's passes called one by one from Python,
+    each timed; returns pass -> list of seconds, and the number of rebuilds that happened.
+
+    The state evolves exactly as in ``advance`` (same passes, same order, same arguments);
+    only the watchdog tests are left out. Walls must be fixed (the reference box is).
+    """
+    from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
+    from .solver import _wall_loads
+
+    W, K = sim.W, sim.K
+    if np.any(W.mode != 0):
+        raise RuntimeError("the instrumented step supports fixed walls only")
+    clock = time.perf_counter
+    times = {p: [] for p in PASSES}
+    rebuilds = 0
+    contact, opening, closing = _pass_args(sim)
+    n_chunks = K.chunk_lo.shape[0]
+    rolling = sim.spec.rolling
+    for _ in range(n_steps):
+        t0 = clock()
+        servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force, W.stiffness,
+                         W.target, W.relax, W.max_speed, sim.dt)
+        t1 = clock()
+        opening_kick_drift(*opening)
+        t2 = clock()
+        worst = math.sqrt(float(K.disp.max()))
+        expired = not (2.0 * worst <= sim.skin)
+        t3 = clock()
+        if expired:                                   # as advance(): rebuild, then the forces
+            sim._rebuild()
+            rebuilds += 1
+            contact, opening, closing = _pass_args(sim)
+        t4 = clock()
+        sim._contact_pass(*contact)
+        t5 = clock()
+        if n_chunks > 1:
+            reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling)
+        t6 = clock()
+        _wall_loads(W, K.acc_wall, sim.dt)
+        t7 = clock()
+        closing_kick(*closing)
+        t8 = clock()
+        sim.step += 1
+        times["servo"].append(t1 - t0)
+        times["opening_kick_drift"].append(t2 - t1)
+        times["verlet_test"].append(t3 - t2)
+        times["contact_pass"].append(t5 - t4)
+        times["reduce_chunks"].append(t6 - t5)
+        times["wall_loads"].append(t7 - t6)
+        times["closing_kick"].append(t8 - t7)
+    sim._record_valid = False
+    return {"times": times, "rebuilds": rebuilds}
+
+
+def _dispatch_overhead(reps: int = 2000) -> float:
+    """Python-to-Numba call cost of a pass with no work (an empty chunk list) [s]."""
+    from .integrate import opening_kick_drift
+
+    z3 = np.zeros((1, 3))
+    z1 = np.zeros(1)
+    e = np.zeros(0, np.int64)
+    args = (z3, z3, z3, z3, z3, z3, z3, z3, z1, z1, np.zeros(3), 1e-7, z3, e, e, np.zeros(0))
+    opening_kick_drift(*args)
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        opening_kick_drift(*args)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+# ---------------------------------------------------------------------------- one state, all configs
+def _set_threads(sim):
+    import numba
+
+    numba.set_num_threads(sim.threads)
+
+
+def _contact_counts(sim) -> dict:
+    e = sim.energies()
+    n = sim.P.position.shape[0]
+    pp, pw = int(e["contacts"]), int(e["wall_contacts"])
+    return {"contacts": pp, "wall_contacts": pw, "sliding": int(e["sliding_contacts"]),
+            "contacts_per_particle": (pp + pw) / n, "coordination": (2 * pp + pw) / n,
+            "verlet_pairs_per_particle": int(sim.C.row_start[-1]) / n,
+            "wall_pairs_per_particle": int(sim.WP.count[0]) / n}
+
+
+def _stats(values) -> dict:
+    a = np.asarray(values, dtype=np.float64)
+    return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max()),
+            "values": [float(v) for v in a]}
+
+
+def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
+    """Build every configuration of one state and measure it (see the module docstring)."""
+    import gc
+
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    n = int(state["position"].shape[0])
+    sims = {}
+    build = {}
+    for cfg in configs:
+        t0 = time.perf_counter()
+        sim = build_simulation(state, cfg.threads, cfg.ledger)
+        build[cfg.key] = {"construct_seconds": time.perf_counter() - t0,
+                          "compile_seconds": sim.compile_seconds, "threads": sim.threads,
+                          "spec": sim.spec.canonical(), "requested_threads": cfg.threads}
+        sims[cfg.key] = sim
+        log(f"  {state['name']} {cfg.key}: built in {build[cfg.key]['construct_seconds']:.1f} s "
+            f"(compile_seconds {sim.compile_seconds:.1f})")
+    keys = list(sims)
+    base_rebuilds = {k: sims[k].rebuilds for k in keys}
+
+    def rotated(r):
+        s = r % len(keys)
+        return keys[s:] + keys[:s]
+
+    for k in keys:
+        _set_threads(sims[k])
+        sims[k].advance(protocol.warmup)
+    start_counts = {k: _contact_counts(sims[k]) for k in keys}
+    # ---------------------------------------------------------------- throughput
+    runs = {k: {"seconds": [], "contact_steps": [], "rebuilds": 0} for k in keys}
+    for r in range(protocol.repeats):
+        for k in rotated(r):
+            sim = sims[k]
+            _set_threads(sim)
+            rb = sim.rebuilds
+            t0 = time.perf_counter()
+            sim.advance(protocol.steps)
+            dt = time.perf_counter() - t0
+            e = sim.energies()
+            runs[k]["seconds"].append(dt)
+            runs[k]["contact_steps"].append((e["contacts"] + e["wall_contacts"]) * protocol.steps / dt)
+            runs[k]["rebuilds"] += sim.rebuilds - rb
+        log(f"  {state['name']} repeat {r + 1}/{protocol.repeats}: " + ", ".join(
+            f"{k} {n * protocol.steps / runs[k]['seconds'][-1] / 1e6:.2f} M" for k in keys))
+    end_counts = {k: _contact_counts(sims[k]) for k in keys}
+    # ---------------------------------------------------------------- split
+    split = {k: {"advance_step_seconds": [], "passes": {p: [] for p in PASSES}, "rebuilds": 0}
+             for k in keys}
+    split_error = None
+    try:
+        for b in range(protocol.split_blocks):
+            for k in rotated(b):
+                sim = sims[k]
+                _set_threads(sim)
+                t0 = time.perf_counter()
+                sim.advance(protocol.split_steps)
+                split[k]["advance_step_seconds"].append((time.perf_counter() - t0) / protocol.split_steps)
+                res = _instrumented_steps(sim, protocol.split_steps)
+                for p in PASSES:
+                    split[k]["passes"][p] += res["times"][p]
+                split[k]["rebuilds"] += res["rebuilds"]
+    except Exception as exc:  # noqa: BLE001 - the solver's internals changed: say so, keep the rest
+        split_error = f"{type(exc).__name__}: {exc}"
+        log(f"  split failed: {split_error}")
+    # ---------------------------------------------------------------- rebuild
+    steps_taken = {k: sims[k].step for k in keys}
+    rebuilds_seen = {k: sims[k].rebuilds - base_rebuilds[k] for k in keys}
+    rebuild = {}
+    for k in keys:
+        sim = sims[k]
+        _set_threads(sim)
+        ts = []
+        for _ in range(protocol.rebuild_repeats):
+            t0 = time.perf_counter()
+            sim._rebuild()
+            ts.append(time.perf_counter() - t0)
+        rebuild[k] = _stats(ts)
+    # ---------------------------------------------------------------- output
+    output = None
+    out_key = next((k for k in keys if k.startswith("t1-on") and not k.endswith("nopp")), None)
+    if protocol.output and out_key is not None:
+        output = measure_output(sims[out_key], protocol.sample_repeats)
+    # ---------------------------------------------------------------- summary per config
+    result = {"name": state["name"], "source": state["source"], "particles": n,
+              "box": list(state["box"]), "tiles": list(state["tiles"]),
+              "seam_overlaps": state.get("seam_overlaps", 0), "split_error": split_error,
+              "output": output, "configs": {}}
+    for cfg in configs:
+        k = cfg.key
+        sim = sims[k]
+        secs = np.asarray(runs[k]["seconds"])
+        rates = n * protocol.steps / secs
+        c = {"threads": sim.threads, "ledger": cfg.ledger, **build[k],
+             "particle_steps_per_second": _stats(rates),
+             "contact_steps_per_second": _stats(runs[k]["contact_steps"]),
+             "ns_per_particle_step": 1e9 / float(np.median(rates)),
+             "start": start_counts[k], "end": end_counts[k],
+             "rebuilds_in_timed_runs": runs[k]["rebuilds"],
+             "rebuilds_after_construction": rebuilds_seen[k], "steps_taken": steps_taken[k],
+             "rebuild_seconds": rebuild[k],
+             "max_speed": float(np.sqrt((sim.P.velocity ** 2).sum(axis=1)).max())}
+        med_contacts = c["end"]["contacts"] + c["end"]["wall_contacts"]
+        c["ns_per_contact_step"] = 1e9 / float(np.median(runs[k]["contact_steps"])) if med_contacts else None
+        if split_error is None:
+            sp = split[k]
+            c["split"] = {"advance_step_seconds": float(np.median(sp["advance_step_seconds"])),
+                          "passes": {p: float(np.median(v)) for p, v in sp["passes"].items()},
+                          "instrumented_steps": len(sp["passes"]["contact_pass"]),
+                          "rebuilds": sp["rebuilds"]}
+        result["configs"][k] = c
+    del sims
+    gc.collect()
+    return result
+
+
+def measure_output(sim, sample_repeats: int = 64) -> dict:
+    """Time ``RunWriter``: creation, sample() (amortised with its flush) and frame() [s]."""
+    from .output import RunWriter
+
+    _set_threads(sim)
+    with tempfile.TemporaryDirectory(prefix="grainlab-bench-") as d:
+        path = os.path.join(d, "bench.nc")
+        t0 = time.perf_counter()
+        w = RunWriter(path, sim, buffer=sample_repeats)
+        t_create = time.perf_counter() - t0
+        sim.advance(1)
+        ts = time.perf_counter()
+        for _ in range(sample_repeats):
+            w.sample("run")
+        w.flush()
+        t_sample = (time.perf_counter() - ts) / sample_repeats
+        t0 = time.perf_counter()
+        sim.advance(1, record=True)
+        t_record_step = time.perf_counter() - t0
+        frames = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            w.frame("run")
+            frames.append(time.perf_counter() - t0)
+        w.close()
+        size = os.path.getsize(path)
+    return {"create_seconds": t_create, "sample_seconds": t_sample,
+            "frame_seconds": float(np.median(frames)), "record_step_seconds": t_record_step,
+            "file_bytes": size, "samples_written": sample_repeats, "frames_written": 3}
+
+
+# ---------------------------------------------------------------------------- compile probe
+# the probe process starts with this snippet, so the import of dem_core (and numba) is timed
+_PROBE_SNIPPET = ("import sys, time; t0 = time.perf_counter(); import dem_core; "
+                  "t = time.perf_counter() - t0; from dem_core.bench import _probe_main; "
+                  "sys.exit(_probe_main(sys.argv[1], sys.argv[2], t))")
+
+
+def _probe_main(job_path: str, out_path: str, t_import: float) -> int:
+    with open(job_path) as fh:
+        job = json.load(fh)
+    res = compile_probe(job["state"], job["threads"], job.get("ledger", "on"), t_import)
+    with open(out_path, "w") as fh:
+        json.dump(res, fh)
+    return 0
+
+
+def compile_probe(state_path: str, threads: int, ledger: str = "on", t_import: float = 0.0) -> dict:
+    """Time to the first step in this (fresh) process: import, construction, first advance."""
+    state = load_state(state_path)
+    t1 = time.perf_counter()
+    sim = build_simulation(state, threads, ledger)
+    t_construct = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    sim.advance(1)
+    t_first = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    sim.advance(1)
+    t_second = time.perf_counter() - t3
+    return {"threads": sim.threads, "ledger": ledger, "import_seconds": t_import,
+            "construct_seconds": t_construct, "compile_seconds": sim.compile_seconds,
+            "first_advance_seconds": t_first, "second_advance_seconds": t_second,
+            "time_to_first_step": t_import + t_construct + t_first,
+            "particles": int(state["position"].shape[0])}
+
+
+# ---------------------------------------------------------------------------- machine
+def machine_info() -> dict:
+    import llvmlite
+    import numba
+
+    info = {"cpu_model": platform.processor() or "unknown", "python": platform.python_version(),
+            "platform": platform.platform(), "numpy": np.__version__, "numba": numba.__version__,
+            "llvmlite": llvmlite.__version__, "os_cpu_count": os.cpu_count()}
+    try:
+        info["usable_cpus"] = len(os.sched_getaffinity(0))
+    except AttributeError:
+        info["usable_cpus"] = os.cpu_count()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            text = fh.read()
+        first = text.split("\n\n")[0]
+        fields = {}
+        for line in first.splitlines():
+            if ":" in line:
+                a, b = line.split(":", 1)
+                fields[a.strip()] = b.strip()
+        info["cpu_model"] = fields.get("model name", info["cpu_model"])
+        info["cpu_family_model_stepping"] = "/".join(fields.get(x, "?") for x in ("cpu family", "model", "stepping"))
+        info["cpu_mhz"] = fields.get("cpu MHz")
+        info["cache_size"] = fields.get("cache size")
+        flags = set(fields.get("flags", "").split())
+        info["simd"] = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512vl", "amx_tile") if f in flags]
+        info["hypervisor"] = "hypervisor" in flags
+        info["logical_cpus"] = text.count("processor\t:")
+    except OSError:
+        pass
+    try:
+        with open("/proc/meminfo") as fh:
+            m = re.search(r"MemTotal:\s+(\d+) kB", fh.read())
+        info["memory_gib"] = round(int(m.group(1)) / 2 ** 20, 1) if m else None
+    except OSError:
+        info["memory_gib"] = None
+    info["load_average"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    return info
+
+
+def git_state() -> dict:
+    def git(*a):
+        try:
+            return subprocess.run(["git", *a], cwd=repo_root(), capture_output=True, text=True,
+                                  timeout=10).stdout.strip()
+        except Exception:  # noqa: BLE001 - no git is fine
+            return ""
+    dirty = git("status", "--porcelain", "--", "dem_core")
+    return {"revision": git("rev-parse", "--short", "HEAD") or "unknown",
+            "solver_files_modified": [ln[3:] for ln in dirty.splitlines()]}
+
+
+# ---------------------------------------------------------------------------- worker processes
+def _worker_main(job_path: str, out_path: str) -> int:
+    with open(job_path) as fh:
+        job = json.load(fh)
+    st = load_state(job["state"])
+    if job.get("tiles"):
+        nx, ny = job["tiles"]
+        st = tile_state(st, nx, ny)
+    configs = [Config(**c) for c in job["configs"]]
+    proto = Protocol(**job["protocol"])
+    res = measure_state(st, configs, proto)
+    res["dispatch_overhead_seconds"] = _dispatch_overhead()
+    import numba
+
+    res["threading_layer"] = numba.threading_layer() if any(c.threads > 1 for c in configs) else None
+    try:
+        import resource
+
+        res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    except ImportError:
+        res["peak_rss_mib"] = None
+    with open(out_path, "w") as fh:
+        json.dump(res, fh)
+    return 0
+
+
+def _run_worker(job: dict, env_extra: dict, log) -> tuple:
+    with tempfile.TemporaryDirectory(prefix="grainlab-bench-job-") as d:
+        jp, op = os.path.join(d, "job.json"), os.path.join(d, "out.json")
+        with open(jp, "w") as fh:
+            json.dump(job, fh)
+        env = dict(os.environ)
+        env.update(env_extra)
+        t0 = time.perf_counter()
+        cmd = ([sys.executable, "-c", _PROBE_SNIPPET, jp, op] if job["kind"] == "probe"
+               else [sys.executable, "-m", "dem_core.bench", "worker", jp, op])
+        proc = subprocess.run(cmd, env=env,
+                              cwd=repo_root(), stdout=sys.stderr, stderr=sys.stderr)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"benchmark worker failed (exit {proc.returncode}) on job {job}")
+        with open(op) as fh:
+            return json.load(fh), wall
+
+
+@dataclass
+class BenchOptions:
+    states: list = field(default_factory=list)        # state files; empty: the reference files
+    tiled: list = field(default_factory=lambda: [100000])   # target particle counts by tiling
+    threads: list = field(default_factory=lambda: [1, 2])
+    ledger: list = field(default_factory=lambda: ["on", "off"])
+    particle_energy_split: bool = True    # an extra 1-thread "on-nopp" config on dense_11700
+    compile_probe: bool = True
+    protocol: Protocol = field(default_factory=Protocol)
+    large_protocol: Protocol | None = None   # protocol for states above 500,000 particles
+    large_ledger: list | None = None         # ledger modes for those states (default: ledger)
+    out_dir: str | None = None
+    in_process: bool = False              # run states in this process (tests)
+    command: str = "grainlab bench"
+
+
+def run_benchmark(opts: BenchOptions, log=None) -> dict:
+    """Run everything, write ``bench.json`` and ``README.md`` into ``opts.out_dir``; returns the result."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    t_start = time.perf_counter()
+    states = list(opts.states)
+    ref = reference_dir()
+    if not states:
+        if ref is None:
+            raise FileNotFoundError("no reference packings found: set GRAINLAB_BENCH_DATA to the folder "
+                                    f"holding {REFERENCE_FILES} or pass --state FILE")
+        states = [os.path.join(ref, f) for f in REFERENCE_FILES]
+    states = [os.path.abspath(s) for s in states]
+    tile_src = None
+    if opts.tiled:
+        cand = [s for s in states if os.path.basename(s) == TILE_SOURCE]
+        tile_src = cand[0] if cand else (os.path.join(ref, TILE_SOURCE) if ref else states[-1])
+    max_threads = max(opts.threads)
+    env = {"NUMBA_NUM_THREADS": str(max(max_threads, int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0)))}
+    jobs = []
+    for s in states:
+        jobs.append({"state": s, "tiles": None})
+    for target in opts.tiled:
+        n_src = sum(1 for _ in _data_rows(tile_src))
+        jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)), "target": int(target)})
+    results = []
+    for job in jobs:
+        name = os.path.splitext(os.path.basename(job["state"]))[0]
+        n_est = (sum(1 for _ in _data_rows(job["state"])) * (job["tiles"][0] * job["tiles"][1] if job["tiles"] else 1))
+        large = n_est > 500000
+        proto = opts.large_protocol if (large and opts.large_protocol is not None) else opts.protocol
+        modes = opts.large_ledger if (large and opts.large_ledger) else opts.ledger
+        configs = [Config(t, led) for led in modes for t in opts.threads]
+        if opts.particle_energy_split and name == ACCEPTANCE_STATE and not job["tiles"] and "on" in modes:
+            configs.append(Config(1, "on-nopp"))
+        job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"],
+                    "configs": [asdict(c) for c in configs], "protocol": asdict(proto)}
+        log(f"grainlab bench: {name}{' tiled %dx%d' % tuple(job['tiles']) if job['tiles'] else ''} "
+            f"(~{n_est} particles), configs {[c.key for c in configs]}")
+        if opts.in_process:
+            st = load_state(job["state"])
+            if job["tiles"]:
+                st = tile_state(st, *job["tiles"])
+            t0 = time.perf_counter()
+            res = measure_state(st, configs, proto, log)
+            res["dispatch_overhead_seconds"] = _dispatch_overhead()
+            res["threading_layer"] = None
+            res["peak_rss_mib"] = None
+            wall = time.perf_counter() - t0
+        else:
+            res, wall = _run_worker(job_full, env, log)
+        res["worker_seconds"] = wall
+        res["protocol"] = asdict(proto)
+        if job.get("target"):
+            res["target_particles"] = job["target"]
+        results.append(res)
+    probes = []
+    if opts.compile_probe and not opts.in_process:
+        probe_state = next((s for s in states if os.path.basename(s) == REFERENCE_FILES[0]), states[0])
+        for t in opts.threads:
+            with tempfile.TemporaryDirectory(prefix="grainlab-bench-cache-") as cache:
+                for label in ("cold", "warm"):
+                    job = {"kind": "probe", "state": probe_state, "threads": t, "ledger": "on"}
+                    res, wall = _run_worker(job, dict(env, NUMBA_CACHE_DIR=cache), log)
+                    res["cache"] = label
+                    res["process_seconds"] = wall
+                    probes.append(res)
+                    log(f"  compile probe threads={t} {label} cache: first step after "
+                        f"{res['time_to_first_step']:.1f} s (process {wall:.1f} s)")
+    out = {"schema": "grainlab-bench/1", "command": opts.command,
+           "generated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+           "git": git_state(), "machine": machine_info(),
+           "scene": {"radius": RADIUS, "density": DENSITY, "shear_modulus": SHEAR_MODULUS,
+                     "poisson_ratio": POISSON, "friction": FRICTION, "restitution": RESTITUTION,
+                     "tangential": "mindlin", "dt": DT, "gravity": list(GRAVITY),
+                     "walls": "6 walls of the box, steel with the spheres' elastic constants"},
+           "acceptance": {"targets": ACCEPTANCE, "liggghts_3_8": LIGGGHTS, "state": ACCEPTANCE_STATE},
+           "output_cadence": OUTPUT_CADENCE, "states": results, "compile_probes": probes}
+    out["summary"] = summarize(out)
+    out["total_seconds"] = time.perf_counter() - t_start
+    md = render_markdown(out)
+    out_dir = opts.out_dir or os.path.join(repo_root(), "reports", "bench")
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "bench.json"), "w") as fh:
+        json.dump(out, fh, indent=1)
+        fh.write("\n")
+    with open(os.path.join(out_dir, "README.md"), "w") as fh:
+        fh.write(md)
+    out["markdown"] = md
+    return out
+
+
+def _data_rows(path):
+    with open(path) as fh:
+        for line in fh:
+            s = line.strip()
+            if s and not s.startswith("#") and (s[0].isdigit() or s[0] in "+-."):
+                yield s
+
+
+# ---------------------------------------------------------------------------- summary and report
+def _split_table(state: dict, key: str, cadence: dict) -> dict | None:
+    """Per-step split of configuration ``key`` [s per step] and shares of its measured step."""
+    cfgs = state["configs"]
+    c = cfgs.get(key)
+    if c is None or "split" not in c:
+        return None
+    sp = c["split"]
+    p = sp["passes"]
+    step = sp["advance_step_seconds"]
+    contact = p["contact_pass"]
+    threads = c["threads"]
+    off = cfgs.get(f"t{threads}-off")
+    forces = off["split"]["passes"]["contact_pass"] if off and "split" in off and c["ledger"] != "off" else contact
+    ledger = contact - forces
+    steps_run = max(c["steps_taken"], 1)
+    nreb = c["rebuilds_after_construction"]
+    per_rebuild = c["rebuild_seconds"]["median"]
+    interval = steps_run / nreb if nreb else None
+    detection = per_rebuild / interval if interval else per_rebuild / steps_run
+    integration = p["opening_kick_drift"] + p["closing_kick"]
+    glue = step - contact - integration          # chunk reduction, wall loads, servo, watchdog
+    out = state.get("output")
+    output = 0.0
+    if out:
+        output = (out["sample_seconds"] / cadence["sample_every"]
+                  + out["frame_seconds"] / cadence["frame_every"])
+    row = {"step": step, "detection": detection, "detection_is_bound": not nreb,
+           "rebuild_interval_steps": interval, "rebuild_seconds": per_rebuild,
+           "forces": forces, "ledger": ledger, "integration": integration,
+           "reduce_chunks": p["reduce_chunks"], "wall_loads": p["wall_loads"], "other": glue,
+           "output": output}
+    row["sum"] = detection + contact + integration + max(glue, 0.0) + output
+    return row
+
+
+def summarize(out: dict) -> dict:
+    states = out["states"]
+    acc = next((s for s in states if s["name"] == ACCEPTANCE_STATE), None)
+    summ = {}
+
+    def mps(s, key):
+        c = s["configs"].get(key)
+        return c["particle_steps_per_second"]["median"] / 1e6 if c else None
+
+    if acc:
+        summ["one_thread_mps"] = mps(acc, "t1-on")
+        summ["two_thread_mps"] = mps(acc, "t2-on")
+        for t in (1, 2):
+            on, off = mps(acc, f"t{t}-on"), mps(acc, f"t{t}-off")
+            if on and off:
+                summ[f"ledger_overhead_t{t}"] = off / on - 1.0            # extra time per step
+                summ[f"ledger_throughput_loss_t{t}"] = 1.0 - on / off
+    scaling = {}
+    for key in sorted({k for s in states for k in s["configs"]}):
+        pts = [(s["particles"], s["configs"][key]["ns_per_particle_step"]) for s in states
+               if key in s["configs"]]
+        if len(pts) >= 2:
+            costs = [c for _n, c in pts]
+            scaling[key] = {"points": pts, "ratio_max_min": max(costs) / min(costs)}
+    summ["scaling"] = scaling
+    summ["scaling_ratio"] = scaling.get("t1-on", {}).get("ratio_max_min")
+    return summ
+
+
+def _fmt(x, nd=2, unit=""):
+    if x is None:
+        return "n/a"
+    return f"{x:.{nd}f}{unit}"
+
+
+def _verdict(ok):
+    return "n/a" if ok is None else ("PASS" if ok else "FAIL")
+
+
+def render_markdown(out: dict) -> str:
+    m = out["machine"]
+    s = out["summary"]
+    t = ACCEPTANCE
+    lines = [
+        "# grainlab throughput benchmark",
+        "",
+        f"Regenerate with: `{out['command']}` (from the repository root; it rewrites "
+        "`reports/bench/bench.json` and this file).",
+        "",
+        f"Generated {out['generated']} at git `{out['git']['revision']}`"
+        + (f" with uncommitted solver changes in {', '.join(out['git']['solver_files_modified'])}"
+           if out["git"]["solver_files_modified"] else "")
+        + f"; total benchmark runtime {out['total_seconds']:.0f} s.",
+        "",
+        "## Machine",
+        "",
+        "| CPU | cores (usable) | memory | numba | numpy | llvmlite | Python | load average at start |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| {m.get('cpu_model')} (family/model/stepping {m.get('cpu_family_model_stepping', '?')}, "
+        f"{'VM, ' if m.get('hypervisor') else ''}{' '.join(m.get('simd', []))}) | "
+        f"{m.get('logical_cpus', m.get('os_cpu_count'))} ({m.get('usable_cpus')}) | {m.get('memory_gib')} GiB | "
+        f"{m['numba']} | {m['numpy']} | {m['llvmlite']} | {m['python']} | "
+        f"{', '.join(f'{x:.2f}' for x in (m.get('load_average') or []))} |",
+        "",
+        "The machine is shared and its timings are noisy: every figure is a median of repeated runs, "
+        "and ratios compare configurations advanced in lockstep in one process (same state, same "
+        "epoch of load).",
+        "",
+        f"## Acceptance ({ACCEPTANCE_STATE}, ledger on)",
+        "",
+        "| figure | target | measured | LIGGGHTS 3.8 (no energy ledger) | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    one, two = s.get("one_thread_mps"), s.get("two_thread_mps")
+    lo1, hi1 = LIGGGHTS["one_thread_mps"]
+    lo2, hi2 = LIGGGHTS["two_thread_mps"]
+    lines.append(f"| 1 thread, M particle-steps/s | >= {t['one_thread_mps']:.0f} | {_fmt(one)} | {lo1}-{hi1} | "
+                 f"{_verdict(None if one is None else one >= t['one_thread_mps'])} |")
+    lines.append(f"| 2 threads, M particle-steps/s | >= {t['two_thread_mps']:.0f} | {_fmt(two)} | {lo2}-{hi2} | "
+                 f"{_verdict(None if two is None else two >= t['two_thread_mps'])} |")
+    for th in (1, 2):
+        ov = s.get(f"ledger_overhead_t{th}")
+        loss = s.get(f"ledger_throughput_loss_t{th}")
+        lines.append(f"| ledger overhead, {th} thread{'s' if th > 1 else ''} (t_on / t_off - 1; "
+                     f"throughput loss 1 - r_on / r_off in brackets) | <= {t['ledger_overhead'] * 100:.0f} % | "
+                     f"{_fmt(None if ov is None else ov * 100, 1, ' %')} ({_fmt(None if loss is None else loss * 100, 1, ' %')}) | - | "
+                     f"{_verdict(None if ov is None else ov <= t['ledger_overhead'])} |")
+    sr = s.get("scaling_ratio")
+    npts = s.get("scaling", {}).get("t1-on", {}).get("points", [])
+    lines.append(f"| cost per particle-step, max/min over N = {', '.join(f'{n:,}' for n, _ in npts) or 'n/a'} "
+                 f"(1 thread, ledger on) | <= {t['scaling_ratio']} | {_fmt(sr)} | - | "
+                 f"{_verdict(None if sr is None else sr <= t['scaling_ratio'])} |")
+    # ---------------------------------------------------------------- throughput
+    lines += ["", "## Throughput", "",
+              "Median (min-max) of the timed `advance()` calls. Contacts are counted at the sample "
+              "step that ends each call (`energies()['contacts'] + ['wall_contacts']`); "
+              "\"contacts/particle\" counts each contact once, Z = (2 pair + wall contacts) / N; "
+              "Verlet pairs are the half-list pairs (i < j) per particle. Start and end refer to "
+              "the first and last timed call (the packing is still settling, so contacts grow).",
+              "",
+              "| state | N | threads | ledger | M particle-steps/s | M contact-steps/s | ns / particle-step "
+              "| ns / contact-step | contacts/particle (start -> end) | Z | Verlet pairs/particle | rebuilds in timed runs |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for st in out["states"]:
+        for key, c in st["configs"].items():
+            r = c["particle_steps_per_second"]
+            cs = c["contact_steps_per_second"]
+            lines.append(
+                f"| {st['name']} | {st['particles']:,} | {c['threads']} | {c['ledger']} | "
+                f"{r['median'] / 1e6:.2f} ({r['min'] / 1e6:.2f}-{r['max'] / 1e6:.2f}) | "
+                f"{cs['median'] / 1e6:.2f} | {c['ns_per_particle_step']:.0f} | "
+                f"{_fmt(c['ns_per_contact_step'], 0)} | "
+                f"{c['start']['contacts_per_particle']:.2f} -> {c['end']['contacts_per_particle']:.2f} | "
+                f"{c['end']['coordination']:.2f} | {c['end']['verlet_pairs_per_particle']:.2f} | "
+                f"{c['rebuilds_in_timed_runs']} |")
+    # ---------------------------------------------------------------- split
+    cad = out["output_cadence"]
+    lines += ["", "## Time split of one step", "",
+              "Per step, in microseconds and in % of the step measured by `advance()` in the same "
+              "blocks. The passes are timed one by one on the live state by an instrumented copy of "
+              "the step loop (the solver's compiled passes with the loop's own arguments). "
+              "forces = contact pass with the ledger off; ledger = contact pass ledger on minus "
+              "ledger off (same state, same threads); integration = opening kick-drift + closing "
+              "kick; other = step - contact pass - integration (chunk reduction, wall loads, servo, "
+              "Verlet test, watchdog); detection = `_rebuild()` per call, amortised over the "
+              "observed rebuild interval (an upper bound, marked <=, when no rebuild happened after "
+              "construction); output = `RunWriter.sample()` every "
+              f"{cad['sample_every']:,} steps and `frame()` every {cad['frame_every']:,} steps "
+              "(the `grainlab run` default of 500 samples and 10 frames for a 1e6-step run).",
+              "",
+              "| state | threads | ledger | step (advance) | detection | forces | ledger | integration | other | output | rebuild: per call, interval |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for st in out["states"]:
+        if st.get("split_error"):
+            lines.append(f"| {st['name']} | split unavailable: {st['split_error']} | | | | | | | | | |")
+            continue
+        for key, c in st["configs"].items():
+            row = _split_table(st, key, cad)
+            if row is None:
+                continue
+            us = 1e6
+            step = row["step"]
+
+            def cell(v, bound=False):
+                return f"{'<=' if bound else ''}{v * us:.1f} ({v / step * 100:.1f} %)"
+            interval = (f"{row['rebuild_interval_steps']:,.0f} steps" if row["rebuild_interval_steps"]
+                        else f"> {c['steps_taken']:,} steps")
+            ledger_cell = cell(row["ledger"]) if c["ledger"] != "off" else "-"
+            lines.append(
+                f"| {st['name']} | {c['threads']} | {c['ledger']} | {step * us:.1f} | "
+                f"{cell(row['detection'], row['detection_is_bound'])} | {cell(row['forces'])} | "
+                f"{ledger_cell} | {cell(row['integration'])} | {cell(row['other'])} | "
+                f"{cell(row['output']) if st.get('output') else 'n/a'} | "
+                f"{row['rebuild_seconds'] * 1e3:.2f} ms = {row['rebuild_seconds'] / step:.0f} steps; {interval} |")
+    acc = next((x for x in out["states"] if x["name"] == ACCEPTANCE_STATE), None)
+    if acc and all(k in acc["configs"] and "split" in acc["configs"][k] for k in ("t1-on", "t1-on-nopp", "t1-off")):
+        on = acc["configs"]["t1-on"]["split"]["passes"]["contact_pass"]
+        nopp = acc["configs"]["t1-on-nopp"]["split"]["passes"]["contact_pass"]
+        off = acc["configs"]["t1-off"]["split"]["passes"]["contact_pass"]
+        lines += ["", f"Ledger cost inside the contact pass ({ACCEPTANCE_STATE}, 1 thread): "
+                  f"off {off * 1e6:.0f} us, on without per-particle shares {nopp * 1e6:.0f} us "
+                  f"(+{(nopp - off) / off * 100:.0f} %: work increments and the wider history rows), "
+                  f"on {on * 1e6:.0f} us (+{(on - nopp) / off * 100:.0f} % more: per-particle "
+                  "dissipation shares for the energy maps)."]
+    outs = [(st["name"], st["output"]) for st in out["states"] if st.get("output")]
+    if outs:
+        lines += ["", "Output per call (1 thread, ledger on): " + "; ".join(
+            f"{name}: sample {o['sample_seconds'] * 1e3:.2f} ms, frame {o['frame_seconds'] * 1e3:.0f} ms, "
+            f"writer creation {o['create_seconds'] * 1e3:.0f} ms" for name, o in outs) + "."]
+    # ---------------------------------------------------------------- scaling
+    lines += ["", "## Scaling (cost per particle-step)", "",
+              "| configuration | " + " | ".join(f"N = {n:,}" for n in sorted({st['particles'] for st in out['states']}))
+              + " | max/min | target |",
+              "|---|" + "---|" * (len({st['particles'] for st in out['states']}) + 2)]
+    sizes = sorted({st["particles"] for st in out["states"]})
+    for key, sc in s.get("scaling", {}).items():
+        by_n = dict((n, c) for n, c in sc["points"])
+        lines.append(f"| {key} | " + " | ".join(_fmt(by_n.get(n), 0, " ns") for n in sizes)
+                     + f" | {sc['ratio_max_min']:.2f} | {'<= 1.5' if key == 't1-on' else ''} |")
+    # ---------------------------------------------------------------- compile
+    lines += ["", "## Compile time", "",
+              "`Simulation.compile_seconds` (construction: rebuild, first forces and the compile of "
+              "the step loop) of each configuration, in the order built in each worker process "
+              "(later configurations reuse the leaf kernels compiled or loaded by earlier ones; the "
+              "composed contact pass and step loop are never cached on disk):", "",
+              "| state | " + " | ".join(out["states"][0]["configs"]) + " |",
+              "|---|" + "---|" * len(out["states"][0]["configs"])]
+    for st in out["states"]:
+        lines.append(f"| {st['name']} | " + " | ".join(
+            f"{st['configs'][k]['compile_seconds']:.1f} s" if k in st["configs"] else "-"
+            for k in out["states"][0]["configs"]) + " |")
+    if out["compile_probes"]:
+        lines += ["", "Time to the first step in a fresh process (probe on "
+                  f"{os.path.basename(out['states'][0]['source'])}, ledger on), with an empty "
+                  "Numba cache (`NUMBA_CACHE_DIR` a new directory) and then with that cache warm:", "",
+                  "| threads | cache | import | construct (compile_seconds) | first advance(1) | time to first step | process wall |",
+                  "|---|---|---|---|---|---|---|"]
+        for p in out["compile_probes"]:
+            lines.append(f"| {p['threads']} | {p['cache']} | {p['import_seconds']:.2f} s | "
+                         f"{p['construct_seconds']:.1f} s ({p['compile_seconds']:.1f} s) | "
+                         f"{p['first_advance_seconds'] * 1e3:.1f} ms | {p['time_to_first_step']:.1f} s | "
+                         f"{p['process_seconds']:.1f} s |")
+    # ---------------------------------------------------------------- method
+    proto = out["states"][0]["protocol"]
+    tiled = [st for st in out["states"] if st["tiles"] != [1, 1]]
+    lines += ["", "## Method", "",
+              f"* Scene: spheres R = {RADIUS * 1e3:.3f} mm, rho = {DENSITY:.0f} kg/m^3, G = {SHEAR_MODULUS / 1e9:.0f} GPa, "
+              f"nu = {POISSON}; 6 steel walls of the box with the same elastic constants; mu = {FRICTION} on spheres "
+              f"and walls, e = {RESTITUTION}, tangential = mindlin, gravity 9.81 m/s^2 down, dt = {DT:g} s "
+              "(fixed).",
+              f"* Protocol per state: every configuration is built in one worker process, warmed up "
+              f"{proto['warmup']} steps, then {proto['repeats']} timed `advance({proto['steps']})` calls per "
+              "configuration in a rotating order (lockstep); then "
+              f"{proto['split_blocks']} blocks of `advance({proto['split_steps']})` (timed) + "
+              f"{proto['split_steps']} instrumented steps; then {proto['rebuild_repeats']} timed `_rebuild()` calls.",
+              "* Threads: `Simulation(threads=t)`, with `numba.set_num_threads(t)` before each call; the worker "
+              "sets `NUMBA_NUM_THREADS` to the largest t. Ledger off = `Simulation(ledger=False, "
+              "particle_energy=False)`; on = the defaults (ledger and per-particle shares); on-nopp = "
+              "ledger on, per-particle shares off.",
+              "* Large states: the 11,700-particle packing tiled in x and y, copy (kx, ky) shifted by "
+              "(kx 60 mm, ky 60 mm, 0) with its velocities and spins, the box enlarged to (nx 60 mm, ny 60 mm, H) "
+              "with its six walls; this keeps the local structure (contacts and Verlet pairs per particle) of the "
+              "reference packing. The interior seams are free faces where the side-wall contacts were."
+              + "".join(f" {st['name']}: {st['particles']:,} particles, {st['seam_overlaps']} image pairs "
+                        f"overlapping across a seam." for st in tiled),
+              f"* Python-to-Numba dispatch cost of one pass call (included in the per-pass times of the "
+              f"instrumented loop, absent from `advance()`): "
+              f"{out['states'][0].get('dispatch_overhead_seconds', 0) * 1e6:.1f} us.",
+              ""]
+    return "\n".join(lines)
+
+
+def _main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) == 3 and argv[0] == "worker":
+        return _worker_main(argv[1], argv[2])
+    print("usage: python -m dem_core.bench worker JOB.json OUT.json (use `grainlab bench`)",
+          file=sys.stderr)
+    return 2
+
+
+def command_line(argv) -> str:
+    return "grainlab bench" + "".join(" " + shlex.quote(a) for a in argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
