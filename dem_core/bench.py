@@ -7,13 +7,15 @@ Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
 * throughput: particle-steps/s and contact-steps/s of ``Simulation.advance`` (median of
   ``repeats`` runs of ``steps`` steps after ``warmup`` steps), for every configuration
   (threads x ledger on/off) of a state;
-* the time split of one step, timed pass by pass on the live state with an instrumented copy
-  of the step loop (``_instrumented_steps``): contact detection (``Simulation._rebuild``, per
-  call and amortised over the observed rebuild interval), forces (the contact pass with the
-  ledger off), ledger (contact pass ledger on minus ledger off, same state, same threads),
-  integration (``opening_kick_drift`` + ``closing_kick``), chunk reduction and loop glue (the
-  rest of the measured step), output (``RunWriter.sample`` / ``frame`` to a temporary file, per
-  call and at a stated cadence);
+* the time split of one step, the step loop's compiled passes timed one by one on the live
+  state (``_time_passes``: snapshot, repeated calls with the loop's own arguments, restore):
+  contact detection (``Simulation._rebuild``, per call and amortised over the observed rebuild
+  interval), forces (the contact pass with the ledger off), ledger (contact pass ledger on minus
+  ledger off, same state, same threads), integration (``opening_kick_drift`` +
+  ``closing_kick``), chunk reduction (``reduce_chunks``, more than one thread), other (the rest
+  of the step measured by ``advance`` in the same block: wall loads, servo, Verlet test,
+  watchdog), output (``RunWriter.sample`` / ``frame`` to a temporary file, per call and at a
+  stated cadence);
 * compile time: ``Simulation.compile_seconds`` of every configuration, and the time to the
   first step of a fresh process with an empty Numba cache (``NUMBA_CACHE_DIR`` set to a new
   directory) and with that cache warm;
@@ -34,8 +36,9 @@ per particle) is that of the reference packing, which a per-particle cost compar
 interior seams replace the former side walls by free faces (no image overlaps another: the
 seam check in the report counts image pairs closer than 2R).
 
-Nothing here changes the solver; the instrumented step calls the solver's own compiled passes
-with the arguments ``solver.build_stepper`` passes them (``_pass_args``).
+Nothing here changes the solver; the split calls the solver's own compiled passes with the
+arguments ``solver.build_stepper`` passes them (``_pass_args``, the one place to keep in step
+with the loop).
 """
 from __future__ import annotations
 
@@ -83,7 +86,7 @@ class Protocol:
     warmup: int = 200          # steps before timing (after the construction's compile)
     repeats: int = 5           # timed advance() calls; the median is reported
     steps: int = 500           # steps per timed call
-    split_blocks: int = 4      # blocks of (advance(split_steps) timed, split_steps instrumented)
+    split_blocks: int = 4      # blocks of (advance(split_steps) timed, split_steps pass calls)
     split_steps: int = 50
     rebuild_repeats: int = 5   # timed Simulation._rebuild() calls
     output: bool = True        # time RunWriter.sample / frame (1-thread, ledger-on simulation)
@@ -204,7 +207,7 @@ def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
                       ledger=led, particle_energy=per_particle)
 
 
-# ---------------------------------------------------------------------------- instrumented step
+# ---------------------------------------------------------------------------- pass timing
 def _pass_args(sim):
     """Arguments of the compiled passes exactly as ``solver.build_stepper``'s loop passes them
     on a non-sample, non-record step: (contact pass, opening kick-drift, closing kick)."""
@@ -226,63 +229,57 @@ def _pass_args(sim):
     return contact, opening, closing
 
 
-PASSES = ("servo", "opening_kick_drift", "verlet_test", "contact_pass", "reduce_chunks",
-          "wall_loads", "closing_kick")
+PASSES = ("opening_kick_drift", "contact_pass", "reduce_chunks", "closing_kick")
 
 
-def _instrumented_steps(sim, n_steps: int) -> dict:
-    """Advance ``n_steps`` steps with the step loop's passes called one by one from Python,
-    each timed; returns pass -> list of seconds, and the number of rebuilds that happened.
+def _snapshot(sim) -> list:
+    """Copies of every array of the simulation's state (restored in place by ``_restore``)."""
+    return [(a, a.copy()) for tup in (sim.P, sim.C, sim.WP, sim.W, sim.K) for a in tup
+            if isinstance(a, np.ndarray)]
 
-    The state evolves exactly as in ``advance`` (same passes, same order, same arguments);
-    only the watchdog tests are left out. Walls must be fixed (the reference box is).
+
+def _restore(snap) -> None:
+    for a, saved in snap:
+        a[...] = saved
+
+
+def _time_passes(sim, n_reps: int) -> dict:
+    """Time the step loop's compiled passes one by one on the live state [s per call].
+
+    ``n_reps`` times: opening kick-drift, contact pass, chunk reduction (more than one chunk),
+    closing kick, each called with the step loop's own arguments and timed alone. The state
+    is snapshotted first and restored afterwards, so the simulation continues exactly where it
+    was (the repetitions are not physical steps: no Verlet test, no wall loads).
     """
-    from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
-    from .solver import _wall_loads
+    from .integrate import closing_kick, opening_kick_drift, reduce_chunks
 
-    W, K = sim.W, sim.K
-    if np.any(W.mode != 0):
-        raise RuntimeError("the instrumented step supports fixed walls only")
+    K = sim.K
     clock = time.perf_counter
     times = {p: [] for p in PASSES}
-    rebuilds = 0
     contact, opening, closing = _pass_args(sim)
-    n_chunks = K.chunk_lo.shape[0]
+    multi = K.chunk_lo.shape[0] > 1
     rolling = sim.spec.rolling
-    for _ in range(n_steps):
-        t0 = clock()
-        servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force, W.stiffness,
-                         W.target, W.relax, W.max_speed, sim.dt)
-        t1 = clock()
-        opening_kick_drift(*opening)
-        t2 = clock()
-        worst = math.sqrt(float(K.disp.max()))
-        expired = not (2.0 * worst <= sim.skin)
-        t3 = clock()
-        if expired:                                   # as advance(): rebuild, then the forces
-            sim._rebuild()
-            rebuilds += 1
-            contact, opening, closing = _pass_args(sim)
-        t4 = clock()
-        sim._contact_pass(*contact)
-        t5 = clock()
-        if n_chunks > 1:
-            reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling)
-        t6 = clock()
-        _wall_loads(W, K.acc_wall, sim.dt)
-        t7 = clock()
-        closing_kick(*closing)
-        t8 = clock()
-        sim.step += 1
-        times["servo"].append(t1 - t0)
-        times["opening_kick_drift"].append(t2 - t1)
-        times["verlet_test"].append(t3 - t2)
-        times["contact_pass"].append(t5 - t4)
-        times["reduce_chunks"].append(t6 - t5)
-        times["wall_loads"].append(t7 - t6)
-        times["closing_kick"].append(t8 - t7)
+    snap = _snapshot(sim)
+    try:
+        for _ in range(n_reps):
+            t0 = clock()
+            opening_kick_drift(*opening)
+            t1 = clock()
+            sim._contact_pass(*contact)
+            t2 = clock()
+            if multi:
+                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling)
+            t3 = clock()
+            closing_kick(*closing)
+            t4 = clock()
+            times["opening_kick_drift"].append(t1 - t0)
+            times["contact_pass"].append(t2 - t1)
+            times["reduce_chunks"].append(t3 - t2 if multi else 0.0)
+            times["closing_kick"].append(t4 - t3)
+    finally:
+        _restore(snap)
     sim._record_valid = False
-    return {"times": times, "rebuilds": rebuilds}
+    return times
 
 
 def _dispatch_overhead(reps: int = 2000) -> float:
@@ -303,6 +300,21 @@ def _dispatch_overhead(reps: int = 2000) -> float:
 
 
 # ---------------------------------------------------------------------------- one state, all configs
+def _usage() -> tuple:
+    """(CPU seconds of all threads of this process, involuntary context switches so far)."""
+    try:
+        import resource
+
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        return ru.ru_utime + ru.ru_stime, ru.ru_nivcsw
+    except ImportError:
+        return time.process_time(), 0
+
+
+def _loadavg():
+    return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+
+
 def _set_threads(sim):
     import numba
 
@@ -354,25 +366,32 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
         sims[k].advance(protocol.warmup)
     start_counts = {k: _contact_counts(sims[k]) for k in keys}
     # ---------------------------------------------------------------- throughput
-    runs = {k: {"seconds": [], "contact_steps": [], "rebuilds": 0} for k in keys}
+    runs = {k: {"seconds": [], "contact_steps": [], "rebuilds": 0, "cpu_over_wall": [],
+                "preemptions_per_second": [], "main_thread_cpu_seconds": []} for k in keys}
+    load_start = _loadavg()
     for r in range(protocol.repeats):
         for k in rotated(r):
             sim = sims[k]
             _set_threads(sim)
             rb = sim.rebuilds
+            u0 = _usage()
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             sim.advance(protocol.steps)
             dt = time.perf_counter() - t0
+            runs[k]["main_thread_cpu_seconds"].append(time.thread_time() - c0)
+            u1 = _usage()
             e = sim.energies()
             runs[k]["seconds"].append(dt)
+            runs[k]["cpu_over_wall"].append((u1[0] - u0[0]) / dt)
+            runs[k]["preemptions_per_second"].append((u1[1] - u0[1]) / dt)
             runs[k]["contact_steps"].append((e["contacts"] + e["wall_contacts"]) * protocol.steps / dt)
             runs[k]["rebuilds"] += sim.rebuilds - rb
         log(f"  {state['name']} repeat {r + 1}/{protocol.repeats}: " + ", ".join(
             f"{k} {n * protocol.steps / runs[k]['seconds'][-1] / 1e6:.2f} M" for k in keys))
     end_counts = {k: _contact_counts(sims[k]) for k in keys}
     # ---------------------------------------------------------------- split
-    split = {k: {"advance_step_seconds": [], "passes": {p: [] for p in PASSES}, "rebuilds": 0}
-             for k in keys}
+    split = {k: {"advance_step_seconds": [], "passes": {p: [] for p in PASSES}} for k in keys}
     split_error = None
     try:
         for b in range(protocol.split_blocks):
@@ -382,10 +401,9 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
                 t0 = time.perf_counter()
                 sim.advance(protocol.split_steps)
                 split[k]["advance_step_seconds"].append((time.perf_counter() - t0) / protocol.split_steps)
-                res = _instrumented_steps(sim, protocol.split_steps)
+                res = _time_passes(sim, protocol.split_steps)
                 for p in PASSES:
-                    split[k]["passes"][p] += res["times"][p]
-                split[k]["rebuilds"] += res["rebuilds"]
+                    split[k]["passes"][p] += res[p]
     except Exception as exc:  # noqa: BLE001 - the solver's internals changed: say so, keep the rest
         split_error = f"{type(exc).__name__}: {exc}"
         log(f"  split failed: {split_error}")
@@ -409,6 +427,7 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
         output = measure_output(sims[out_key], protocol.sample_repeats)
     # ---------------------------------------------------------------- summary per config
     result = {"name": state["name"], "source": state["source"], "particles": n,
+              "load_average_start": load_start, "load_average_end": _loadavg(),
               "box": list(state["box"]), "tiles": list(state["tiles"]),
               "seam_overlaps": state.get("seam_overlaps", 0), "split_error": split_error,
               "output": output, "configs": {}}
@@ -423,6 +442,12 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
              "ns_per_particle_step": 1e9 / float(np.median(rates)),
              "start": start_counts[k], "end": end_counts[k],
              "rebuilds_in_timed_runs": runs[k]["rebuilds"],
+             "cpu_over_wall": _stats(runs[k]["cpu_over_wall"]),
+             # with one thread all the work runs on the main thread: its CPU time is a cost
+             # that other processes' load cannot inflate by preemption
+             "particle_steps_per_cpu_second": (_stats(n * protocol.steps / np.asarray(runs[k]["main_thread_cpu_seconds"]))
+                                               if sim.threads == 1 else None),
+             "preemptions_per_second": _stats(runs[k]["preemptions_per_second"]),
              "rebuilds_after_construction": rebuilds_seen[k], "steps_taken": steps_taken[k],
              "rebuild_seconds": rebuild[k],
              "max_speed": float(np.sqrt((sim.P.velocity ** 2).sum(axis=1)).max())}
@@ -432,8 +457,7 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
             sp = split[k]
             c["split"] = {"advance_step_seconds": float(np.median(sp["advance_step_seconds"])),
                           "passes": {p: float(np.median(v)) for p, v in sp["passes"].items()},
-                          "instrumented_steps": len(sp["passes"]["contact_pass"]),
-                          "rebuilds": sp["rebuilds"]}
+                          "timed_calls": len(sp["passes"]["contact_pass"])}
         result["configs"][k] = c
     del sims
     gc.collect()
@@ -551,12 +575,12 @@ def git_state() -> dict:
     def git(*a):
         try:
             return subprocess.run(["git", *a], cwd=repo_root(), capture_output=True, text=True,
-                                  timeout=10).stdout.strip()
+                                  timeout=10).stdout
         except Exception:  # noqa: BLE001 - no git is fine
             return ""
     dirty = git("status", "--porcelain", "--", "dem_core")
-    return {"revision": git("rev-parse", "--short", "HEAD") or "unknown",
-            "solver_files_modified": [ln[3:] for ln in dirty.splitlines()]}
+    return {"revision": git("rev-parse", "--short", "HEAD").strip() or "unknown",
+            "solver_files_modified": [ln[3:] for ln in dirty.splitlines() if len(ln) > 3]}
 
 
 # ---------------------------------------------------------------------------- worker processes
@@ -740,19 +764,17 @@ def _split_table(state: dict, key: str, cadence: dict) -> dict | None:
     interval = steps_run / nreb if nreb else None
     detection = per_rebuild / interval if interval else per_rebuild / steps_run
     integration = p["opening_kick_drift"] + p["closing_kick"]
-    glue = step - contact - integration          # chunk reduction, wall loads, servo, watchdog
+    reduction = p["reduce_chunks"]
+    other = step - contact - integration - reduction   # wall loads, servo, Verlet test, watchdog
     out = state.get("output")
     output = 0.0
     if out:
         output = (out["sample_seconds"] / cadence["sample_every"]
                   + out["frame_seconds"] / cadence["frame_every"])
-    row = {"step": step, "detection": detection, "detection_is_bound": not nreb,
-           "rebuild_interval_steps": interval, "rebuild_seconds": per_rebuild,
-           "forces": forces, "ledger": ledger, "integration": integration,
-           "reduce_chunks": p["reduce_chunks"], "wall_loads": p["wall_loads"], "other": glue,
-           "output": output}
-    row["sum"] = detection + contact + integration + max(glue, 0.0) + output
-    return row
+    return {"step": step, "detection": detection, "detection_is_bound": not nreb,
+            "rebuild_interval_steps": interval, "rebuild_seconds": per_rebuild,
+            "forces": forces, "ledger": ledger, "integration": integration,
+            "reduction": reduction, "other": other, "output": output}
 
 
 def summarize(out: dict) -> dict:
@@ -805,7 +827,7 @@ def render_markdown(out: dict) -> str:
         "`reports/bench/bench.json` and this file).",
         "",
         f"Generated {out['generated']} at git `{out['git']['revision']}`"
-        + (f" with uncommitted solver changes in {', '.join(out['git']['solver_files_modified'])}"
+        + (f" with uncommitted changes under dem_core/ ({', '.join(out['git']['solver_files_modified'])})"
            if out["git"]["solver_files_modified"] else "")
         + f"; total benchmark runtime {out['total_seconds']:.0f} s.",
         "",
@@ -853,11 +875,17 @@ def render_markdown(out: dict) -> str:
               "step that ends each call (`energies()['contacts'] + ['wall_contacts']`); "
               "\"contacts/particle\" counts each contact once, Z = (2 pair + wall contacts) / N; "
               "Verlet pairs are the half-list pairs (i < j) per particle. Start and end refer to "
-              "the first and last timed call (the packing is still settling, so contacts grow).",
+              "the first and last timed call (the packing is still settling, so contacts grow). "
+              "CPU/wall (CPU seconds of all the process's threads per wall second; ~1 or ~threads when "
+              "undisturbed, less when other work takes the cores) and involuntary context switches "
+              "per second show how much the machine's load disturbed each configuration; with one "
+              "thread, the rate per CPU second of the main thread is a cost that preemption by other "
+              "processes does not inflate (shared caches and memory bandwidth still can).",
               "",
               "| state | N | threads | ledger | M particle-steps/s | M contact-steps/s | ns / particle-step "
-              "| ns / contact-step | contacts/particle (start -> end) | Z | Verlet pairs/particle | rebuilds in timed runs |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| ns / contact-step | contacts/particle (start -> end) | Z | Verlet pairs/particle "
+              "| rebuilds in timed runs | CPU/wall | preemptions/s | M particle-steps per CPU s (1 thread) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for st in out["states"]:
         for key, c in st["configs"].items():
             r = c["particle_steps_per_second"]
@@ -869,44 +897,51 @@ def render_markdown(out: dict) -> str:
                 f"{_fmt(c['ns_per_contact_step'], 0)} | "
                 f"{c['start']['contacts_per_particle']:.2f} -> {c['end']['contacts_per_particle']:.2f} | "
                 f"{c['end']['coordination']:.2f} | {c['end']['verlet_pairs_per_particle']:.2f} | "
-                f"{c['rebuilds_in_timed_runs']} |")
+                f"{c['rebuilds_in_timed_runs']} | {c['cpu_over_wall']['median']:.2f} | "
+                f"{c['preemptions_per_second']['median']:.0f} | "
+                f"{_fmt(c['particle_steps_per_cpu_second']['median'] / 1e6 if c['particle_steps_per_cpu_second'] else None)} |")
+    lines += ["", "Load average (1/5/15 min) at the start and end of each state's timed runs: " + "; ".join(
+        f"{st['name']} {'/'.join(f'{x:.1f}' for x in st['load_average_start'] or [])} -> "
+        f"{'/'.join(f'{x:.1f}' for x in st['load_average_end'] or [])}" for st in out["states"]) + "."]
     # ---------------------------------------------------------------- split
     cad = out["output_cadence"]
     lines += ["", "## Time split of one step", "",
               "Per step, in microseconds and in % of the step measured by `advance()` in the same "
-              "blocks. The passes are timed one by one on the live state by an instrumented copy of "
-              "the step loop (the solver's compiled passes with the loop's own arguments). "
+              "blocks. The step loop's compiled passes are timed one by one on the live state "
+              "(snapshot, repeated calls with the loop's own arguments, restore). "
               "forces = contact pass with the ledger off; ledger = contact pass ledger on minus "
               "ledger off (same state, same threads); integration = opening kick-drift + closing "
-              "kick; other = step - contact pass - integration (chunk reduction, wall loads, servo, "
-              "Verlet test, watchdog); detection = `_rebuild()` per call, amortised over the "
+              "kick; chunk reduction = `reduce_chunks` (2 threads); other = step - contact pass - "
+              "integration - reduction (wall loads, servo, Verlet test, watchdog; it carries the "
+              "noise of the difference); detection = `_rebuild()` per call, amortised over the "
               "observed rebuild interval (an upper bound, marked <=, when no rebuild happened after "
               "construction); output = `RunWriter.sample()` every "
               f"{cad['sample_every']:,} steps and `frame()` every {cad['frame_every']:,} steps "
               "(the `grainlab run` default of 500 samples and 10 frames for a 1e6-step run).",
               "",
-              "| state | threads | ledger | step (advance) | detection | forces | ledger | integration | other | output | rebuild: per call, interval |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| state | threads | ledger | step (advance) | detection | forces | ledger | integration "
+              "| chunk reduction | other | output | rebuild: per call = steps; interval |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for st in out["states"]:
         if st.get("split_error"):
-            lines.append(f"| {st['name']} | split unavailable: {st['split_error']} | | | | | | | | | |")
+            lines.append(f"| {st['name']} | split unavailable: {st['split_error'].splitlines()[0]} "
+                         "| | | | | | | | | | |")
             continue
         for key, c in st["configs"].items():
             row = _split_table(st, key, cad)
             if row is None:
                 continue
-            us = 1e6
             step = row["step"]
 
             def cell(v, bound=False):
-                return f"{'<=' if bound else ''}{v * us:.1f} ({v / step * 100:.1f} %)"
+                return f"{'<= ' if bound else ''}{v * 1e6:.1f} ({v / step * 100:.1f} %)"
             interval = (f"{row['rebuild_interval_steps']:,.0f} steps" if row["rebuild_interval_steps"]
                         else f"> {c['steps_taken']:,} steps")
-            ledger_cell = cell(row["ledger"]) if c["ledger"] != "off" else "-"
             lines.append(
-                f"| {st['name']} | {c['threads']} | {c['ledger']} | {step * us:.1f} | "
+                f"| {st['name']} | {c['threads']} | {c['ledger']} | {step * 1e6:.1f} | "
                 f"{cell(row['detection'], row['detection_is_bound'])} | {cell(row['forces'])} | "
-                f"{ledger_cell} | {cell(row['integration'])} | {cell(row['other'])} | "
+                f"{cell(row['ledger']) if c['ledger'] != 'off' else '-'} | {cell(row['integration'])} | "
+                f"{cell(row['reduction']) if c['threads'] > 1 else '-'} | {cell(row['other'])} | "
                 f"{cell(row['output']) if st.get('output') else 'n/a'} | "
                 f"{row['rebuild_seconds'] * 1e3:.2f} ms = {row['rebuild_seconds'] / step:.0f} steps; {interval} |")
     acc = next((x for x in out["states"] if x["name"] == ACCEPTANCE_STATE), None)
@@ -969,7 +1004,7 @@ def render_markdown(out: dict) -> str:
               f"{proto['warmup']} steps, then {proto['repeats']} timed `advance({proto['steps']})` calls per "
               "configuration in a rotating order (lockstep); then "
               f"{proto['split_blocks']} blocks of `advance({proto['split_steps']})` (timed) + "
-              f"{proto['split_steps']} instrumented steps; then {proto['rebuild_repeats']} timed `_rebuild()` calls.",
+              f"{proto['split_steps']} timed calls of each pass; then {proto['rebuild_repeats']} timed `_rebuild()` calls.",
               "* Threads: `Simulation(threads=t)`, with `numba.set_num_threads(t)` before each call; the worker "
               "sets `NUMBA_NUM_THREADS` to the largest t. Ledger off = `Simulation(ledger=False, "
               "particle_energy=False)`; on = the defaults (ledger and per-particle shares); on-nopp = "
@@ -980,8 +1015,8 @@ def render_markdown(out: dict) -> str:
               "reference packing. The interior seams are free faces where the side-wall contacts were."
               + "".join(f" {st['name']}: {st['particles']:,} particles, {st['seam_overlaps']} image pairs "
                         f"overlapping across a seam." for st in tiled),
-              f"* Python-to-Numba dispatch cost of one pass call (included in the per-pass times of the "
-              f"instrumented loop, absent from `advance()`): "
+              f"* Python-to-Numba dispatch cost of one pass call (included in the per-pass times, "
+              f"absent from `advance()`): "
               f"{out['states'][0].get('dispatch_overhead_seconds', 0) * 1e6:.1f} us.",
               ""]
     return "\n".join(lines)

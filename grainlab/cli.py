@@ -22,20 +22,16 @@ def _preset_path(name):
 
 
 def cmd_run(args):
-    from dem_core import Scene, SceneError, SimulationError, run
+    from dem_core import SceneError, SimulationError
+    from grainlab._cmd_shear import run_scene_file
 
     path = _preset_path(args.scene)
     if path is None:
-        from dem_core.scenes import presets
-
-        if args.scene in presets.PRESETS:
-            return presets.run_preset(args.scene, args.output, overrides=args.set,
-                                      threads=args.threads, progress=not args.quiet)
         print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
         return 2
     try:
-        scene = Scene.from_toml(path, overrides=args.set)
-        run(scene, args.output, progress=not args.quiet, threads=args.threads)
+        run_scene_file(path, args.output, overrides=args.set, threads=args.threads,
+                       progress=not args.quiet)
     except SceneError as exc:
         print(f"grainlab run: invalid scene: {exc}", file=sys.stderr)
         return 2

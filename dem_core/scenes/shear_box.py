@@ -189,23 +189,19 @@ class ShearBox:
         self._prev = None
 
     # ---------------------------------------------------------------- measurements
-    def wall_x(self, name, part="total"):
+    def wall_x(self, name):
         """x-component of the force wall ``name`` exerts on the particles [N]."""
         W = self.sim.W
         k = self.sim.wall_index[name]
-        if part == "normal":
-            return float(W.force_normal[k, 0])
-        if part == "tangential":
-            return float(W.force_tangential[k, 0])
         return float(W.force_normal[k, 0] + W.force_tangential[k, 0])
 
     def formula5(self):
         """Formula 5: F_st, F_sb and the ten named terms [N] (see shear_names)."""
         terms = {}
-        for name, (wall, part, sign) in FORMULA5_UPPER.items():
-            terms[name] = sign * self.wall_x(wall, part)
-        for name, (wall, part, sign) in FORMULA5_LOWER.items():
-            terms[name] = -sign * self.wall_x(wall, part)
+        for name, (walls, sign) in FORMULA5_UPPER.items():
+            terms[name] = sign * sum(self.wall_x(w) for w in walls)
+        for name, (walls, sign) in FORMULA5_LOWER.items():
+            terms[name] = -sign * sum(self.wall_x(w) for w in walls)
         f_st = sum(self.wall_x(w) for w in UPPER_WALLS) + self.wall_x("top")
         f_sb = -sum(self.wall_x(w) for w in LOWER_WALLS)
         return f_st, f_sb, terms

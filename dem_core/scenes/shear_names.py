@@ -3,18 +3,24 @@
 Every entry: name -> (dimensions after ``time``, units, long_name). Formula 5 of the paper, in
 x-components of the forces the walls exert on the particles (physics.md section 8):
 F_st = F_ntl - F_ntr - F_tt - F_ttf - F_ttr (upper half), F_sb = F_nbr - F_nbl + F_tb + F_tbf + F_tbr
-(lower half). Each of the ten terms is stored by name with the paper's sign convention: the
-term is the magnitude-like quantity that enters the formula with the sign shown.
+(lower half). Each term is sign x (x-force of one wall piece on the particles), with the sign
+chosen (+1 upper, -1 lower, times the formula's sign) so the term is the positive quantity the
+paper names: F_ntl = Fx(upper_left), F_ntr = -Fx(upper_right), F_tt = -Fx(top), ...,
+F_nbr = -Fx(lower_right), F_nbl = Fx(lower_left), F_tb = -Fx(bottom), ...
+A wall piece is the wall together with its frame's rim flange (the upper-left wall carries
+``rim_upper``, the lower-right wall ``rim_lower``): in the apparatus they are one piece of steel.
+Each term is that piece's whole x-force, so contacts on edges and rims are included and the ten
+terms add up to F_st and F_sb exactly; the label names the dominant component (normal for the
+left and right walls, friction for the others), and the pure normal / tangential split of every
+wall is in ``wall_force_normal`` and ``wall_force_tangential``.
 """
-FORMULA5_UPPER = {  # term: (wall, component, sign in F_st)
-    "F_ntl": ("upper_left", "normal", +1), "F_ntr": ("upper_right", "normal", -1),
-    "F_tt": ("top", "tangential", -1), "F_ttf": ("upper_front", "tangential", -1),
-    "F_ttr": ("upper_rear", "tangential", -1),
+FORMULA5_UPPER = {  # term: (walls of the piece, sign in F_st); term = sign * Fx(piece)
+    "F_ntl": (("upper_left", "rim_upper"), +1), "F_ntr": (("upper_right",), -1),
+    "F_tt": (("top",), -1), "F_ttf": (("upper_front",), -1), "F_ttr": (("upper_rear",), -1),
 }
-FORMULA5_LOWER = {  # term: (wall, component, sign in F_sb)
-    "F_nbr": ("lower_right", "normal", +1), "F_nbl": ("lower_left", "normal", -1),
-    "F_tb": ("bottom", "tangential", +1), "F_tbf": ("lower_front", "tangential", +1),
-    "F_tbr": ("lower_rear", "tangential", +1),
+FORMULA5_LOWER = {  # term: (walls of the piece, sign in F_sb); term = -sign * Fx(piece)
+    "F_nbr": (("lower_right", "rim_lower"), +1), "F_nbl": (("lower_left",), -1),
+    "F_tb": (("bottom",), +1), "F_tbf": (("lower_front",), +1), "F_tbr": (("lower_rear",), +1),
 }
 
 SHEAR_TIME = {

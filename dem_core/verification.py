@@ -1,0 +1,779 @@
+"""Particle-level verification suite: ``grainlab verify``.
+
+Benchmarks of Chung & Ooi (2011), "Benchmark tests for verifying discrete element modelling
+codes at particle impact level", Granular Matter 13, 643-656 (Tests 1-4), and conservation and
+ledger checks. Every case is a function returning a structured result (a dataclass with the
+measured and expected numbers and a list of ``Check`` rows); ``run_verification`` runs them all
+and prints one table.
+
+Conventions (SI units, float64):
+
+* Time step dt = C * T_R with T_R the Rayleigh time of the sphere (``dem_core.integrate``).
+  The suite runs at ``DEFAULT_COURANT`` unless told otherwise. The choice is set by the
+  tightest case: the oblique impact at 5 degrees (Test 4), whose rebound spin converges only
+  to first order in dt (the incremental Mindlin spring is advanced with the stiffness at the
+  end of the step, see ``oblique_convergence``); at C = 0.01 it is within 1.6 % of the oracle.
+  The Hertz quantities of Tests 1-2 are within 0.05 % already at C = 0.1.
+* Measurements are taken from the solver's own state: positions and velocities
+  (``Simulation.state_by_id``), contact forces (``Simulation.contacts``) and the ledger
+  (``Simulation.energies``), one step at a time where a time history is needed.
+* Tolerances are those of the test suite (``tests/tolerances.py`` holds the same numbers):
+  0.5 % for Hertz quantities, 1 % for restitution and the rolling-friction stop time, 2 % for
+  the oblique impacts, 1e-3 for the sliding-friction ledger.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact.damping import damping_from_restitution
+from .contact.params import Interaction
+from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
+                        hertz_impact, hertz_stiffness, rayleigh_time, sphere_mass)
+from .scenes import impacts as scenes
+
+DEFAULT_COURANT = 0.01
+ENERGY_COURANTS = (0.2, 0.1)     # the energy case measures the integrator at production steps
+
+# tolerances (mirrored in tests/tolerances.py)
+TOL_HERTZ = 5e-3
+TOL_RESTITUTION = 1e-2
+TOL_OBLIQUE = 2e-2
+TOL_ROUND_OFF = 1e-12
+TOL_SLIDING = 1e-3
+TOL_ROLLING = 1e-2
+TOL_ENERGY_DRIFT = 1e-2          # relative energy change per 1e5 steps
+TOL_ENERGY_ORDER = 0.5           # |p - 2| for the order of the energy error in dt
+
+# Chung & Ooi (2011) set-ups
+T1_RADIUS, T1_SPEED = 0.010, 10.0          # each sphere at +/- 10 m/s
+T2_RADIUS, T2_SPEED = 0.10, 0.2
+T3_RADIUS, T3_SPEED = 0.0025, 3.9
+T3_RESTITUTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
+T3_SPEED_FACTORS = (1.0, 10.0, 0.1)
+T4_RADIUS, T4_SPEED, T4_FRICTION, T4_RESTITUTION = 0.0025, 3.9, 0.092, 0.98
+T4_ANGLES = tuple(range(5, 90, 5))
+T4_QUICK_ANGLES = (5, 20, 40, 60, 85)
+T4_RIGID_MIN_ANGLE = 40.0   # gross sliding from tan(theta) >= 3.5 mu (1 + e), theta >= 32.5 deg
+
+# the published numbers of Chung & Ooi for Tests 1-2 (delta_max [m], F_max [N], t_c [s])
+PUBLISHED = {
+    ("T1", "glass"): (274.1e-6, 10.70e3, 40.34e-6),
+    ("T1", "limestone"): (368.3e-6, 7.11e3, 54.20e-6),
+    ("T2", "al_alloy"): (49.7e-6, 11.37e3, 731.6e-6),
+}
+
+
+# --------------------------------------------------------------------------- rows of the table
+@dataclass
+class Check:
+    """One row of the verification table.
+
+    ``mode`` "rel": error = |measured - expected| / |expected|; "abs": error =
+    |measured - expected| (for quantities that are themselves relative, or orders).
+    The row passes when error <= tolerance.
+    """
+
+    case: str
+    quantity: str
+    expected: float
+    measured: float
+    tolerance: float
+    mode: str = "rel"
+    unit: str = ""
+
+    @property
+    def error(self) -> float:
+        d = abs(self.measured - self.expected)
+        if self.mode == "rel":
+            return d / abs(self.expected) if self.expected != 0 else math.inf
+        return d
+
+    @property
+    def passed(self) -> bool:
+        return bool(np.isfinite(self.error) and self.error <= self.tolerance)
+
+
+def _courant(courant):
+    return DEFAULT_COURANT if courant is None else float(courant)
+
+
+# --------------------------------------------------------------------------- T1 / T2: Hertz
+@dataclass
+class HertzResult:
+    case: str
+    material: str
+    courant: float
+    dt: float
+    expected: HertzImpact
+    max_overlap: float
+    max_force: float
+    contact_time: float
+    steps_in_contact: int
+    checks: list = field(default_factory=list)
+
+
+def _trace_impact(sim, overlap_of, max_steps=200000):
+    """Step one at a time through one impact: times, overlaps (from positions), normal forces."""
+    t = [0.0]
+    d = [overlap_of(sim)]
+    f = [0.0]
+    touched = False
+    for _ in range(max_steps):
+        sim.advance(1, record=True)
+        ov = overlap_of(sim)
+        c = sim.contacts()
+        fn = float(np.linalg.norm(c["force_normal"], axis=1).max()) if c["i"].size else 0.0
+        t.append(sim.time)
+        d.append(ov)
+        f.append(fn)
+        if ov > 0.0:
+            touched = True
+        elif touched:
+            break
+    else:
+        raise RuntimeError("the impact did not end")
+    return np.array(t), np.array(d), np.array(f)
+
+
+def _contact_interval(t, d):
+    """First and last times of overlap, interpolated linearly between the bracketing steps."""
+    inside = np.flatnonzero(d > 0.0)
+    a, b = int(inside[0]), int(inside[-1])
+    if a == 0 or b == len(d) - 1:
+        raise RuntimeError("the contact must start and end between samples")
+    t_on = t[a - 1] + (t[a] - t[a - 1]) * (-d[a - 1]) / (d[a] - d[a - 1])
+    t_off = t[b] + (t[b + 1] - t[b]) * d[b] / (d[b] - d[b + 1])
+    return t_on, t_off, b - a + 1
+
+
+def _hertz_result(case, mat, expected, sim, overlap_of, courant):
+    t, d, f = _trace_impact(sim, overlap_of)
+    t_on, t_off, n_in = _contact_interval(t, d)
+    res = HertzResult(case, mat.name, courant, sim.dt, expected, float(d.max()), float(f.max()),
+                      t_off - t_on, n_in)
+    label = f"{case} {mat.name}"
+    res.checks = [
+        Check(label, "max overlap [m]", expected.max_overlap, res.max_overlap, TOL_HERTZ),
+        Check(label, "max normal force [N]", expected.max_force, res.max_force, TOL_HERTZ),
+        Check(label, "contact duration [s]", expected.contact_time, res.contact_time, TOL_HERTZ),
+    ]
+    return res
+
+
+def hertz_two_spheres(material="glass", courant=None) -> HertzResult:
+    """Test 1: two identical spheres R = 10 mm at +/- 10 m/s, undamped, frictionless.
+
+    Expected: the closed-form Hertz impact at relative speed 20 m/s with m* = m/2, R* = R/2
+    (``materials.hertz_impact``). Measured: the largest overlap and normal force over the
+    steps, and the contact duration between the linearly interpolated first and last times
+    of overlap (the overlap is computed from the positions, so it is known before and after).
+    """
+    C = _courant(courant)
+    mat = scenes.material(material)
+    m = sphere_mass(T1_RADIUS, mat.density)
+    expected = hertz_impact(0.5 * m, 0.5 * T1_RADIUS, effective_modulus(mat, mat), 2.0 * T1_SPEED)
+    sim = scenes.two_sphere_impact(mat, T1_RADIUS, T1_SPEED, courant=C)
+
+    def overlap(s):
+        x = s.state_by_id()["position"]
+        return 2.0 * T1_RADIUS - float(np.linalg.norm(x[0] - x[1]))
+
+    return _hertz_result("T1", mat, expected, sim, overlap, C)
+
+
+def hertz_sphere_wall(material="al_alloy", courant=None) -> HertzResult:
+    """Test 2: a sphere R = 0.1 m on a rigid wall at 0.2 m/s, undamped, frictionless.
+
+    Expected: the closed form with m* = m, R* = R and E* = E/(1 - nu^2) (the wall is rigid).
+    """
+    C = _courant(courant)
+    mat = scenes.material(material)
+    m = sphere_mass(T2_RADIUS, mat.density)
+    expected = hertz_impact(m, T2_RADIUS, effective_modulus(mat, scenes.RIGID_WALL), T2_SPEED)
+    sim = scenes.sphere_wall_impact(mat, T2_RADIUS, T2_SPEED, courant=C)
+
+    def overlap(s):
+        return T2_RADIUS - float(s.state_by_id()["position"][0, 2])
+
+    return _hertz_result("T2", mat, expected, sim, overlap, C)
+
+
+# --------------------------------------------------------------------------- T3: restitution
+@dataclass
+class RestitutionResult:
+    material: str
+    target: float
+    speed: float
+    courant: float
+    measured: float
+    checks: list = field(default_factory=list)
+
+
+def _run_until_separated(sim, chunk=20, max_steps=10_000_000):
+    """Advance until the sphere has left the wall: no wall contact and moving away (+z)."""
+    while sim.step < max_steps:
+        sim.advance(chunk)
+        if sim.energies()["wall_contacts"] == 0 and sim.state_by_id()["velocity"][0, 2] > 0.0:
+            return
+    raise RuntimeError("the sphere did not rebound")
+
+
+def restitution(material="al_oxide", target=0.6, speed=T3_SPEED, courant=None,
+                friction=None) -> RestitutionResult:
+    """Test 3: normal impact (R = 2.5 mm) on a rigid wall with Interaction(restitution=e).
+
+    Measured: e = v_z' / v_z of the centre after separation (no gravity, so the rebound
+    velocity is constant once the contact has ended).
+
+    ``friction`` (default: Test 4's mu = 0.092 for e < 1, none for e = 1) is inert in a normal
+    impact: the sphere has no tangential velocity and no spin, so v_t = 0 exactly and the
+    Mindlin spring stays at zero. It is there so that the damped cases share the compiled
+    contact model of Test 4 (and e = 1, which has no dashpot, that of Tests 1-2): one kernel
+    compilation fewer per process.
+    """
+    C = _courant(courant)
+    mat = scenes.material(material)
+    mu = (T4_FRICTION if target < 1.0 else 0.0) if friction is None else float(friction)
+    it = scenes.wall_interaction(mat, restitution=target, friction=mu,
+                                 tangential_damping=0.0 if mu > 0 else None)
+    sim = scenes.sphere_wall_impact(mat, T3_RADIUS, speed, courant=C, interactions=[it],
+                                    tangential="mindlin")
+    _run_until_separated(sim)
+    v = sim.state_by_id()["velocity"][0]
+    if v[0] != 0.0 or v[1] != 0.0:
+        raise RuntimeError(f"normal impact acquired a tangential velocity {v[:2]}")
+    e = float(v[2]) / speed
+    res = RestitutionResult(mat.name, target, speed, C, e)
+    res.checks = [Check(f"T3 {mat.name} v={speed:g} m/s", f"restitution (e={target:g})", target, e,
+                        TOL_RESTITUTION)]
+    return res
+
+
+# --------------------------------------------------------------------------- T4: oblique impact
+@dataclass
+class ObliqueResult:
+    """Oblique impact at angle ``angle`` (degrees from the wall normal).
+
+    tangential_restitution e_t = v_x' / v_x: the tangential velocity of the sphere's CENTRE
+    after the impact over that before (the incident spin is zero), as in Chung & Ooi Test 4 and
+    in the rigid-body sliding result e_t = 1 - mu (1 + e) cot(theta).
+    spin = R omega_y': the rebound angular velocity about the axis normal to the plane of
+    incidence times the radius [m/s]; positive is the rolling sense of the tangential motion
+    (+x travel, +y spin: the friction force at the contact spins the sphere forward). Rigid-body
+    sliding gives R omega' = 2.5 mu (1 + e) V_n.
+    """
+
+    angle: float
+    courant: float
+    tangential_restitution: float
+    spin: float
+    normal_restitution: float
+    oracle: dict
+    rigid: dict
+    checks: list = field(default_factory=list)
+
+
+def rigid_body_sliding(angle, speed=T4_SPEED, mu=T4_FRICTION, e=T4_RESTITUTION) -> dict:
+    """Rigid-body impact with gross sliding throughout (Coulomb impulse mu (1 + e) m V_n)."""
+    th = math.radians(angle)
+    vn = speed * math.cos(th)
+    return {"tangential_restitution": 1.0 - mu * (1.0 + e) / math.tan(th),
+            "spin": 2.5 * mu * (1.0 + e) * vn}
+
+
+def oblique_oracle(angle, material="al_oxide", radius=T4_RADIUS, speed=T4_SPEED,
+                   mu=T4_FRICTION, e=T4_RESTITUTION, rtol=1e-11) -> dict:
+    """Independent high-accuracy integration of the contact law (physics.md sections 3-4).
+
+    A sphere against a rigid plane, planar motion; state y = (delta, w = d delta/dt, v_x,
+    omega_y, F) with F the tangential spring force on the sphere (along x):
+
+        m dw/dt  = -F_n,  F_n = max(0, Kn delta^1.5 + Cn w),  Cn = Dn sqrt(6 m E* sqrt(R delta))
+        m dv_x/dt = F,    I d omega_y/dt = -R F,   v_t = v_x - R omega_y (contact-point slip)
+        stick (|F| < mu Kn delta^1.5):  dF/dt = -Kt v_t,  Kt = 8 G* sqrt(R delta)
+        slip (F = s mu Kn delta^1.5):   dF/dt = s mu 1.5 Kn delta^0.5 w
+
+    i.e. the incremental Mindlin spring with the Coulomb cap on the ELASTIC normal force, the
+    cap applied by scaling the spring back (``tangential.mindlin_update`` in continuous time).
+    A slipping contact sticks again when the spring would move inside the cap
+    (s (-Kt v_t) < d(cap)/dt); a sticking one slips when |F| reaches the cap. Each switch, the
+    clamp of the normal force (after which F_n = 0 until separation, since Kn delta^1.25 /
+    (Cn w) only decreases) and separation (delta = 0) are located by events of
+    ``solve_ivp`` (DOP853) and the integration restarts from the event. At first touch
+    delta = F = cap = 0; the contact starts slipping iff 4 G* |v_t| > mu E* w (the limit
+    ratio of |F| to the cap as t -> 0, both ~ t^1.5). Dn = damping_from_restitution(e).
+    Written without the solver's kernels.
+    """
+    from scipy.integrate import solve_ivp
+
+    mat = scenes.material(material)
+    wall = scenes.RIGID_WALL
+    es = effective_modulus(mat, wall)
+    gs = effective_shear_modulus(mat, wall)
+    m = sphere_mass(radius, mat.density)
+    inertia = 0.4 * m * radius ** 2
+    kn = hertz_stiffness(es, radius)
+    dn = damping_from_restitution(e)
+    th = math.radians(angle)
+    w0 = speed * math.cos(th)
+    vt0 = speed * math.sin(th)
+    ref = hertz_impact(m, radius, es, w0)
+    scale = np.array([ref.max_overlap, w0, speed, speed / radius, max(mu, 1e-3) * ref.max_force])
+    atol = 1e-13 * scale
+
+    def forces(y):
+        d = y[0] if y[0] > 0.0 else 0.0
+        fel = kn * d ** 1.5
+        cn = dn * math.sqrt(6.0 * m * es * math.sqrt(radius * d))
+        return d, fel, cn
+
+    def rhs(_t, y, normal_on, mode):
+        d, fel, cn = forces(y)
+        w, vx, om, f = y[1], y[2], y[3], y[4]
+        fn = max(fel + cn * w, 0.0) if normal_on else 0.0
+        if mode == 0:
+            df = -8.0 * gs * math.sqrt(radius * d) * (vx - radius * om)
+        else:
+            df = mode * mu * 1.5 * kn * math.sqrt(d) * w
+        return [w, -fn / m, f / m, -radius * f / inertia, df]
+
+    def separated(_t, y, *_a):
+        return y[0]
+
+    def clamped(_t, y, *_a):
+        d, fel, cn = forces(y)
+        return fel + cn * y[1]
+
+    def reaches_cap(_t, y, *_a):
+        d, fel, _ = forces(y)
+        return mu * fel - abs(y[4])
+
+    def make_sticks(mode):
+        def sticks(_t, y, *_a):
+            d, fel, _ = forces(y)
+            vt = y[2] - radius * y[3]
+            return mode * (-8.0 * gs * math.sqrt(radius * d) * vt) - mu * 1.5 * kn * math.sqrt(d) * y[1]
+        return sticks
+
+    for ev in (separated, clamped, reaches_cap):
+        ev.terminal = True
+        ev.direction = -1
+    slipping_at_touch = mu > 0 and 4.0 * gs * vt0 > mu * es * w0
+    mode = -1 if slipping_at_touch else 0          # F = -cap: friction opposes +x slip
+    normal_on = True
+    y = np.array([0.0, w0, vt0, 0.0, 0.0])
+    t = 0.0
+    switches = []
+    for _ in range(1000):
+        events = [separated]
+        if normal_on:
+            events.append(clamped)
+        if mu > 0:
+            if mode == 0:
+                events.append(reaches_cap)
+            else:
+                ev = make_sticks(mode)
+                ev.terminal = True
+                ev.direction = -1
+                events.append(ev)
+        sol = solve_ivp(rhs, (t, t + 10.0 * ref.contact_time), y, args=(normal_on, mode),
+                        method="DOP853", rtol=rtol, atol=atol, events=events,
+                        max_step=ref.contact_time / 50.0)
+        fired = [(sol.t_events[k][0], k) for k in range(len(events)) if len(sol.t_events[k])]
+        if not fired:
+            raise RuntimeError(f"oblique oracle at {angle} deg: no event ({sol.message})")
+        t, k = min(fired)
+        y = np.array(sol.y_events[k][0], dtype=float)
+        ev = events[k]
+        switches.append((ev.__name__, t))
+        if ev is separated:
+            break
+        if ev is clamped:
+            normal_on = False
+        elif ev is reaches_cap:
+            mode = 1 if y[4] > 0 else -1
+            y[4] = mode * mu * forces(y)[1]
+        else:
+            mode = 0
+    else:
+        raise RuntimeError("oblique oracle: too many stick/slip switches")
+    return {"tangential_restitution": y[2] / vt0, "spin": radius * y[3],
+            "normal_restitution": -y[1] / w0, "contact_time": t, "switches": switches,
+            "slipping_at_touch": slipping_at_touch}
+
+
+def oblique_impact(angle, courant=None) -> ObliqueResult:
+    """Test 4: Al-oxide sphere (R = 2.5 mm) on a rigid wall at 3.9 m/s, ``angle`` from the normal.
+
+    mu = 0.092, e = 0.98 (normal dashpot), no tangential damping, Mindlin tangential model, no
+    gravity, no rolling friction. Compared with ``oblique_oracle`` at every angle and with
+    rigid-body sliding from ``T4_RIGID_MIN_ANGLE`` on.
+    """
+    C = _courant(courant)
+    mat = scenes.AL_OXIDE
+    it = scenes.wall_interaction(mat, friction=T4_FRICTION, restitution=T4_RESTITUTION,
+                                 tangential_damping=0.0)
+    sim = scenes.sphere_wall_impact(mat, T4_RADIUS, T4_SPEED, angle_deg=angle, courant=C,
+                                    interactions=[it], tangential="mindlin")
+    _run_until_separated(sim)
+    s = sim.state_by_id()
+    th = math.radians(angle)
+    et = float(s["velocity"][0, 0]) / (T4_SPEED * math.sin(th))
+    spin = T4_RADIUS * float(s["spin"][0, 1])
+    en = float(s["velocity"][0, 2]) / (T4_SPEED * math.cos(th))
+    oracle = oblique_oracle(angle)
+    rigid = rigid_body_sliding(angle)
+    res = ObliqueResult(float(angle), C, et, spin, en, oracle, rigid)
+    label = f"T4 {angle:g} deg"
+    res.checks = [
+        Check(label, "e_t vs oracle", oracle["tangential_restitution"], et, TOL_OBLIQUE),
+        Check(label, "R w' [m/s] vs oracle", oracle["spin"], spin, TOL_OBLIQUE),
+    ]
+    if angle >= T4_RIGID_MIN_ANGLE:
+        res.checks += [
+            Check(label, "e_t vs rigid sliding", rigid["tangential_restitution"], et, TOL_OBLIQUE),
+            Check(label, "R w' [m/s] vs rigid sliding", rigid["spin"], spin, TOL_OBLIQUE),
+        ]
+    return res
+
+
+def oblique_convergence(angle=5.0, courants=(0.02, 0.01)) -> dict:
+    """Error of the Test 4 rebound spin against the oracle at two Courant numbers, and its
+    observed order log(err1/err2)/log(C1/C2) (physics.md section 6 asks for a second-order
+    scheme)."""
+    oracle = oblique_oracle(angle)
+    errors = []
+    for C in courants:
+        r = oblique_impact(angle, courant=C)
+        errors.append(abs(r.spin / oracle["spin"] - 1.0))
+    order = math.log(errors[0] / errors[1]) / math.log(courants[0] / courants[1])
+    return {"courants": courants, "errors": errors, "order": order}
+
+
+# --------------------------------------------------------------------------- conservation
+@dataclass
+class MomentumResult:
+    steps: int
+    max_contacts: int
+    momentum_change: np.ndarray
+    scale: float
+    relative_change: float
+    checks: list = field(default_factory=list)
+
+
+MOMENTUM_COURANT = 0.2   # round-off does not depend on dt: a production step, many collisions
+MOMENTUM_MATERIAL = Material("soft_glass", 2500.0, 5.0e7, 0.25)
+
+
+def momentum_conservation(courant=None, n=125, steps=4000, seed=5) -> MomentumResult:
+    """Many spheres, no walls, no gravity, with friction (Mindlin), damping and rolling friction.
+
+    Every contact applies equal and opposite forces, so sum m v is conserved up to round-off;
+    measured: |delta (sum m v)| / sum m |v| (the scale of the momentum that is cancelled).
+    """
+    from .scenes.generate import lattice_pack
+    from .solver import Simulation
+
+    C = MOMENTUM_COURANT if courant is None else float(courant)
+    rng = np.random.default_rng(seed)
+    pos, r = lattice_pack(n, rng.uniform(0.9e-3, 1.1e-3, n), [0, 0, 0], [0.012, 0.012, 0.012],
+                          seed=seed, gap=0.02)
+    # converging on the centre (0.25 m/s at 6 mm) plus a random part: every sphere collides
+    v = -40.0 * (pos - pos.mean(axis=0)) + rng.normal(0.0, 0.2, (n, 3))
+    w = rng.normal(0.0, 200.0, (n, 3))
+    sim = Simulation(position=pos, radius=r, particle_material=MOMENTUM_MATERIAL.name,
+                     materials=[MOMENTUM_MATERIAL],
+                     interactions=[Interaction(friction=0.4, restitution=0.7, rolling_friction=2e-5)],
+                     velocity=v, spin=w, gravity=(0, 0, 0), courant=C, tangential="mindlin")
+    mass = sim.state_by_id()["mass"]
+    p0 = (mass[:, None] * sim.state_by_id()["velocity"]).sum(axis=0)
+    scale = float((mass[:, None] * np.abs(v)).sum())
+    seen = 0
+    for _ in range(40):
+        sim.advance(steps // 40)
+        seen = max(seen, sim.energies()["contacts"])
+    p1 = (mass[:, None] * sim.state_by_id()["velocity"]).sum(axis=0)
+    dp = p1 - p0
+    rel = float(np.linalg.norm(dp)) / scale
+    res = MomentumResult(sim.step, seen, dp, scale, rel)
+    res.checks = [Check("momentum", "|dP| / sum m|v| (no walls)", 0.0, rel, TOL_ROUND_OFF, mode="abs")]
+    return res
+
+
+@dataclass
+class EnergyResult:
+    courants: tuple
+    steps: tuple
+    drift_per_1e5: tuple
+    error_rms: tuple
+    order: float
+    particles: int
+    checks: list = field(default_factory=list)
+
+
+ENERGY_MATERIAL = Material("soft_glass", 2500.0, 5.0e7, 0.25)
+
+
+def _energy_gas(courant, n, seed, speed=0.5, box=0.016):
+    from .scenes.generate import lattice_pack
+    from .solver import Simulation
+    from .walls import box_walls
+
+    rng = np.random.default_rng(seed)
+    pos, r = lattice_pack(n, rng.uniform(1.0e-3, 1.2e-3, n), [0, 0, 0], [box, box, box], seed=seed)
+    v = rng.normal(0.0, speed, (n, 3))
+    return Simulation(position=pos, radius=r, particle_material=ENERGY_MATERIAL.name,
+                      materials=[ENERGY_MATERIAL, scenes.RIGID_WALL],
+                      walls=box_walls([0, 0, 0], [box, box, box], scenes.RIGID_WALL.name),
+                      velocity=v, courant=courant, gravity=(0, 0, 0), tangential="none")
+
+
+def _total_energy(e):
+    return (e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic_normal"]
+            + e["potential_gravity"])
+
+
+def energy_conservation(courants=ENERGY_COURANTS, steps=100_000, n=216, seed=1,
+                        samples=400) -> EnergyResult:
+    """An undamped frictionless gas of ``n`` spheres in a closed rigid box, no gravity.
+
+    The run at the first Courant number takes ``steps`` steps; the run at the second one covers
+    the same simulated time. Reported:
+
+    * drift per 1e5 steps: |E(t) - E(0)| / E(0) after the first ``steps`` steps of each run,
+      scaled by 1e5 / steps (linear scaling; for the random walk that collisions produce this
+      over-estimates the drift of a longer run),
+    * the order p of the energy error in dt, from the RMS of the energy increments between the
+      ``samples`` equally spaced samples, sqrt(sum dE_k^2) / E(0), over the same simulated
+      time: each collision leaves an error of random sign, so the end value alone is a single
+      random-walk draw; the sum of squares averages over every collision.
+    """
+    drifts, rms, nsteps = [], [], []
+    c0 = courants[0]
+    duration = None
+    for C in courants:
+        sim = _energy_gas(C, n, seed)
+        if duration is None:
+            duration = steps * sim.dt
+        total = int(round(duration / sim.dt))
+        per = max(total // samples, 1)
+        e0 = _total_energy(sim.initial)
+        values = [e0]
+        drift = None
+        while sim.step < total:
+            sim.advance(min(per, total - sim.step))
+            values.append(_total_energy(sim.energies()))
+            if drift is None and sim.step >= steps:
+                drift = abs(values[-1] / e0 - 1.0) * 1e5 / sim.step
+        values = np.array(values) / e0
+        drifts.append(drift)
+        rms.append(float(np.sqrt(np.sum(np.diff(values) ** 2))))
+        nsteps.append(total)
+    order = math.log(rms[0] / rms[1]) / math.log(courants[0] / courants[1])
+    res = EnergyResult(tuple(courants), tuple(nsteps), tuple(drifts), tuple(rms), order, n)
+    res.checks = [Check("energy", f"|dE|/E per 1e5 steps, C={C:g}", 0.0, d, TOL_ENERGY_DRIFT,
+                        mode="abs") for C, d in zip(courants, drifts)]
+    res.checks.append(Check("energy", f"order of energy error in dt (C={c0:g}/{courants[1]:g})",
+                            2.0, order, TOL_ENERGY_ORDER, mode="abs"))
+    return res
+
+
+# --------------------------------------------------------------------------- ledger: friction
+SLIDE_MATERIAL = "glass"
+SLIDE_RADIUS, SLIDE_SPEED, SLIDE_FRICTION = 0.010, 0.2, 0.3
+ROLL_RADIUS, ROLL_SPIN, ROLL_FRICTION = 0.010, 1.0, 1.0e-3
+
+
+@dataclass
+class SlidingResult:
+    courant: float
+    duration: float
+    normal_force: float
+    slip_distance: float
+    booked: float
+    expected: float
+    rigid_body: float
+    checks: list = field(default_factory=list)
+
+
+def sliding_friction(courant=None, fine_steps=200, coarse=1000) -> SlidingResult:
+    """A sphere sliding on a rough wall: the ledger's friction term against mu F_n x slip.
+
+    Set-up: glass sphere R = 10 mm resting on the rigid plane at its static Hertz overlap
+    (gravity on, so F_n = m g from t = 0 and the normal motion stays at rest), initial velocity
+    V0 = 0.2 m/s along x, no spin, mu = 0.3, Mindlin spring, no tangential damping. The
+    friction force -mu m g slows the centre and, through its torque, spins the sphere up, so
+    the contact point slips at v_x - R omega_y < v_x (sliding without rolling is impossible).
+    The run stops at 0.8 of the rigid-body sliding time V0/(3.5 mu g), so the contact slips
+    throughout (after the spring's elastic load-up in the first steps) and never sticks.
+
+    Independent slip distance from the trajectory: s = [x(T) - x(0)] - R int_0^T omega_y dt -
+    |F_t(T)| / Kt, i.e. the contact point's displacement minus the spring's elastic
+    displacement at the end (Kt = 8 G* sqrt(R delta)). The spin integral is the trapezoid rule
+    over samples taken every step during the load-up and every ``coarse`` steps after: while
+    sliding the torque is constant and omega is linear in t, so the trapezoid is exact there.
+    Then mu F_n s with F_n = m g must equal dissipated_sliding_friction: the ledger books the
+    Coulomb work |F_t| |du_slip| per step, and F_t = mu F_n while sliding. Also compared: the
+    rigid-body value mu m g (V0 T - 1.75 mu g T^2).
+    """
+    C = _courant(courant)
+    mat = scenes.material(SLIDE_MATERIAL)
+    g = 9.81
+    it = scenes.wall_interaction(mat, friction=SLIDE_FRICTION, restitution=T4_RESTITUTION,
+                                 tangential_damping=0.0)
+    sim = scenes.sphere_on_wall(mat, SLIDE_RADIUS, velocity=(SLIDE_SPEED, 0.0, 0.0), courant=C,
+                                interactions=[it], tangential="mindlin", g=g)
+    m = sphere_mass(SLIDE_RADIUS, mat.density)
+    t_slide = SLIDE_SPEED / (3.5 * SLIDE_FRICTION * g)
+    total = int(0.8 * t_slide / sim.dt)
+    s = sim.state_by_id()
+    x0 = float(s["position"][0, 0])
+    times, spins = [0.0], [float(s["spin"][0, 1])]
+    while sim.step < total:
+        n = 1 if sim.step < fine_steps else min(coarse, total - sim.step)
+        sim.advance(n, record=(sim.step + n >= total))
+        times.append(sim.time)
+        spins.append(float(sim.state_by_id()["spin"][0, 1]))
+    s = sim.state_by_id()
+    c = sim.contacts()
+    overlap = float(c["overlap"][0])
+    kt = 8.0 * effective_shear_modulus(mat, scenes.RIGID_WALL) * math.sqrt(SLIDE_RADIUS * overlap)
+    u_el = float(np.linalg.norm(c["force_tangential"][0])) / kt
+    spins = np.array(spins)
+    phi = float(np.sum(0.5 * (spins[1:] + spins[:-1]) * np.diff(times)))
+    slip = float(s["position"][0, 0]) - x0 - SLIDE_RADIUS * phi - u_el
+    fn = m * g
+    booked = sim.energies()["dissipated_sliding_friction"]
+    expected = SLIDE_FRICTION * fn * slip
+    T = sim.time
+    rigid = SLIDE_FRICTION * fn * (SLIDE_SPEED * T - 1.75 * SLIDE_FRICTION * g * T * T)
+    res = SlidingResult(C, T, fn, slip, booked, expected, rigid)
+    res.checks = [
+        Check("sliding", "D_friction [J] vs mu F_n slip (trajectory)", expected, booked, TOL_SLIDING),
+        Check("sliding", "D_friction [J] vs rigid-body mu m g s(T)", rigid, booked, TOL_SLIDING),
+    ]
+    return res
+
+
+@dataclass
+class RollingResult:
+    courant: float
+    stop_time: float
+    expected_stop_time: float
+    dissipated: float
+    initial_energy: float
+    checks: list = field(default_factory=list)
+
+
+def rolling_friction(courant=None, chunk=100) -> RollingResult:
+    """A sphere resting on a wall, spinning about the vertical, stopped by rolling friction.
+
+    Glass sphere R = 10 mm at its static overlap (gravity on), omega0 = 1 rad/s about +z,
+    mu_r = 1 mm. Spinning about the contact normal moves the contact point by nothing, so no
+    tangential force acts; only the rolling torque mu_r F_n = mu_r m g, which stops the sphere
+    at t = I omega0 / (mu_r m g). Measured: omega_z(t) sampled every ``chunk`` steps (it
+    decays linearly); the stop time is the zero of the line through the last two samples with
+    omega > 0. Also compared: the rolling dissipation booked by the ledger against 1/2 I omega0^2.
+
+    The interactions give the particle pair friction and damping (there is a single sphere, so
+    they act on nothing) to share the compiled contact model with ``momentum_conservation``.
+    """
+    C = _courant(courant)
+    mat = scenes.material(SLIDE_MATERIAL)
+    g = 9.81
+    its = [Interaction(friction=0.4, restitution=0.7, rolling_friction=ROLL_FRICTION),
+           scenes.wall_interaction(mat, friction=0.0, restitution=0.7, rolling_friction=ROLL_FRICTION)]
+    sim = scenes.sphere_on_wall(mat, ROLL_RADIUS, spin=(0.0, 0.0, ROLL_SPIN), courant=C,
+                                interactions=its, tangential="mindlin", g=g)
+    m = sphere_mass(ROLL_RADIUS, mat.density)
+    inertia = 0.4 * m * ROLL_RADIUS ** 2
+    expected = inertia * ROLL_SPIN / (ROLL_FRICTION * m * g)
+    t, w = [0.0], [ROLL_SPIN]
+    while w[-1] > 0.0:
+        sim.advance(chunk)
+        t.append(sim.time)
+        w.append(float(sim.state_by_id()["spin"][0, 2]))
+        if sim.time > 10.0 * expected:
+            raise RuntimeError("rolling friction did not stop the sphere")
+    (t1, w1), (t2, w2) = (t[-3], w[-3]), (t[-2], w[-2])
+    stop = t2 + w2 * (t2 - t1) / (w1 - w2)
+    e = sim.energies()
+    res = RollingResult(C, stop, expected, e["dissipated_rolling_friction"], 0.5 * inertia * ROLL_SPIN ** 2)
+    res.checks = [
+        Check("rolling", "stop time [s] vs I w0/(mu_r m g)", expected, stop, TOL_ROLLING),
+        Check("rolling", "D_rolling [J] vs 1/2 I w0^2", res.initial_energy, res.dissipated, TOL_ROLLING),
+    ]
+    return res
+
+
+# --------------------------------------------------------------------------- the suite
+def _fmt(x):
+    if isinstance(x, float) and (math.isinf(x) or math.isnan(x)):
+        return str(x)
+    return f"{x:.6g}"
+
+
+def print_table(checks, out=sys.stdout, header=""):
+    cols = ("case", "quantity", "expected", "measured", "error", "tolerance", "result")
+    rows = []
+    for c in checks:
+        err = _fmt(c.error) + (" (abs)" if c.mode == "abs" else "")
+        rows.append((c.case, c.quantity, _fmt(c.expected), _fmt(c.measured), err,
+                     _fmt(c.tolerance), "pass" if c.passed else "FAIL"))
+    widths = [max(len(cols[k]), *(len(r[k]) for r in rows)) if rows else len(cols[k]) for k in range(7)]
+    line = "  ".join(f"{{:<{w}}}" for w in widths)
+    if header:
+        print(header, file=out)
+    print(line.format(*cols), file=out)
+    print("  ".join("-" * w for w in widths), file=out)
+    for r in rows:
+        print(line.format(*r), file=out)
+
+
+def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
+    """Run every case, print one table, return True only if every row passes.
+
+    ``courant``: the Courant number of the impact, sliding and rolling cases (default
+    ``DEFAULT_COURANT``); the energy case runs at ``ENERGY_COURANTS`` by default, or at
+    (courant, courant / 2) when one is given. ``quick``: Test 3 at 3.9 m/s only, Test 4 at
+    five angles, and a shorter energy run (2e4 steps).
+    """
+    C = _courant(courant)
+    energy_c = ENERGY_COURANTS if courant is None else (C, 0.5 * C)
+    t0 = time.perf_counter()
+    print(f"grainlab verify: particle-level benchmarks (Chung & Ooi 2011, Granular Matter 13, "
+          f"Tests 1-4) and conservation checks", file=out)
+    print(f"Courant number C = {C:g} (dt = C x Rayleigh time) for T1-T4, sliding, "
+          f"rolling; momentum at C = {MOMENTUM_COURANT:g}; energy at C = {energy_c[0]:g} and {energy_c[1]:g}" + ("  [quick]" if quick else ""),
+          file=out)
+    checks = []
+    for mat in ("glass", "limestone"):
+        checks += hertz_two_spheres(mat, C).checks
+    for mat in ("al_alloy", "mg_alloy"):
+        checks += hertz_sphere_wall(mat, C).checks
+    factors = (1.0,) if quick else T3_SPEED_FACTORS
+    for mat in ("al_oxide", "cast_iron"):
+        for f in factors:
+            for e in T3_RESTITUTIONS:
+                checks += restitution(mat, e, T3_SPEED * f, C).checks
+    for angle in (T4_QUICK_ANGLES if quick else T4_ANGLES):
+        checks += oblique_impact(angle, C).checks
+    checks += momentum_conservation().checks
+    er = energy_conservation(energy_c, steps=20_000 if quick else 100_000)
+    checks += er.checks
+    checks += sliding_friction(C).checks
+    checks += rolling_friction(C).checks
+    print_table(checks, out)
+    n_fail = sum(not c.passed for c in checks)
+    print(f"\n{len(checks) - n_fail}/{len(checks)} checks passed in {time.perf_counter() - t0:.1f} s"
+          f"; energy error RMS {er.error_rms[0]:.3g} (C={er.courants[0]:g}) and "
+          f"{er.error_rms[1]:.3g} (C={er.courants[1]:g}) over {er.steps[0]} / {er.steps[1]} steps",
+          file=out)
+    if n_fail:
+        print(f"verification FAILED: {n_fail} check(s) out of tolerance", file=out)
+    return n_fail == 0

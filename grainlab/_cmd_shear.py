@@ -1,0 +1,56 @@
+"""``grainlab demo`` and shear-box runs."""
+from __future__ import annotations
+
+import os
+import sys
+
+
+def run_scene_file(path, output, overrides=(), threads=None, progress=True, report_dir=None):
+    """Run a scene file of any kind; shear-box scenes run their whole protocol."""
+    from dem_core import Scene, run
+    from dem_core.scenes.shear_box import run_shear_test
+
+    scene = Scene.from_toml(path, overrides=overrides)
+    if scene.kind == "shear_box":
+        return run_shear_test(scene, output, progress=progress, threads=threads)
+    return run(scene, output, progress=progress, threads=threads)
+
+
+def cmd_demo(args):
+    from dem_core import SceneError, SimulationError
+    from grainlab.cli import _preset_path
+
+    out_dir = args.output
+    os.makedirs(out_dir, exist_ok=True)
+    nc = os.path.join(out_dir, "demo.nc")
+    try:
+        summary = run_scene_file(_preset_path("demo"), nc, overrides=args.set, threads=args.threads,
+                                 progress=not args.quiet)
+    except SceneError as exc:
+        print(f"grainlab demo: invalid scene: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"grainlab demo: stopped: {exc}", file=sys.stderr)
+        return 3
+    report = os.path.join(out_dir, "report")
+    try:
+        from postprocess.report import make_report
+    except ImportError:
+        make_report = None
+    if make_report is not None and not args.no_report:
+        cmd = "grainlab report " + nc + " -o " + report
+        make_report([nc], report, command=cmd)
+        print(f"report: {os.path.join(report, 'README.md')}")
+    print(f"dataset: {nc}")
+    return 0
+
+
+def register(sub):
+    p = sub.add_parser("demo", help="prepare, consolidate and shear a small sample; write dataset and report")
+    p.add_argument("-o", "--output", default="demo", help="output folder (default demo/)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value of the demo scene (repeatable)")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--no-report", action="store_true", help="skip the report")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_demo)

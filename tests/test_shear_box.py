@@ -1,0 +1,87 @@
+"""A reduced shear box end to end: preparation, consolidation, shearing, Formula 5, servo."""
+import json
+import os
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from dem_core import Scene
+from dem_core.output import attr_list
+from dem_core.scenes.sample import mass_grading, sample_diameters
+from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, analyse, run_shear_test
+
+DEMO = os.path.join(os.path.dirname(__file__), "..", "dem_core", "scenes", "demo.toml")
+SMALL = ["sample.count=250", "shear_box.length=0.013", "shear_box.width=0.013",
+         "protocol.target_displacement=0.0008", "protocol.shear_samples=200",
+         "simulation.threads=1", "simulation.courant=0.25", "protocol.frames=3"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("shear") / "small.nc")
+    summary = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL), path, progress=False, log=lambda *a: None)
+    return path, summary
+
+
+def test_runs_all_phases_and_keeps_every_particle(run):
+    path, summary = run
+    ds = xr.open_dataset(path)
+    assert ds.attrs["run_status"] == "complete"
+    names = attr_list(ds, "phase_names")
+    assert [n for n in names] == ["deposition", "consolidation", "shear"]
+    assert set(np.unique(ds["phase"].values)) == {0, 1, 2}
+    assert int(ds["escaped_particles"].max()) == 0
+    assert 0.3 < summary["porosity"] < 0.6
+    assert summary["coordination_number"] > 3.0
+    assert ds.attrs["sample_height_H0"] > 0
+
+
+def test_formula5_terms_add_up_and_halves_agree(run):
+    path, summary = run
+    ds = xr.open_dataset(path)
+    shear = ds.isel(time=np.flatnonzero(ds["phase"].values == 2))
+    upper = sum(sign * shear[f"formula5_{name}"] for name, (_w, sign) in FORMULA5_UPPER.items())
+    lower = sum(sign * shear[f"formula5_{name}"] for name, (_w, sign) in FORMULA5_LOWER.items())
+    assert np.allclose(upper, shear["shear_force_upper"], rtol=1e-12, atol=1e-12)
+    assert np.allclose(lower, shear["shear_force_lower"], rtol=1e-12, atol=1e-12)
+    # and each term is the x-force of its wall piece as the dataset stores it per wall
+    names = list(ds["wall_name"].values)
+    fx = -shear["wall_force"].isel(xyz=0)   # force of the walls on the particles
+    ntl = fx.isel(wall=names.index("upper_left")) + fx.isel(wall=names.index("rim_upper"))
+    assert np.allclose(shear["formula5_F_ntl"], ntl, rtol=1e-12, atol=1e-12)
+    # quasi-static: the two halves carry the same shear force within 2 % of the peak
+    assert summary["formula5_max_mismatch"] < 0.02
+
+
+def test_wall_impulses_equal_momentum_change(run):
+    """F_st - F_sb is the rate of change of the particles' x-momentum: in integrated form the
+    walls' x-impulse between two samples equals the change of x-momentum, to round-off."""
+    path, _ = run
+    ds = xr.open_dataset(path)
+    px = ds["momentum"].isel(xyz=0).values
+    jx = ds["wall_impulse"].isel(xyz=0).sum("wall").values
+    scale = np.abs(ds["wall_impulse"].isel(xyz=0)).sum("wall").values.max()
+    assert np.max(np.abs((px - px[0]) - (jx - jx[0]))) < 1e-9 * scale
+    # and the sampled F_st - F_sb tracks the momentum rate on average over the shear phase
+    sel = ds["phase"].values == 2
+    t = ds["time"].values[sel]
+    mean_rate = (px[sel][-1] - px[sel][0]) / (t[-1] - t[0])
+    mean_diff = np.trapezoid((ds["shear_force_upper"] - ds["shear_force_lower"]).values[sel], t) / (t[-1] - t[0])
+    peak = float(np.abs(ds["shear_force_lower"].values[sel]).max())
+    assert abs(mean_rate - mean_diff) < 0.02 * peak
+
+
+def test_servo_holds_normal_stress_and_ledger_closes(run):
+    _, summary = run
+    assert summary["servo_max_deviation"] < 0.02
+    assert summary["max_inertial_number"] <= 1.2e-3
+    assert summary["shear_closure_relative_to_work"] < 5e-3
+    assert summary["peak_stress_ratio"] > 0.1
+
+
+def test_grading_sampler_matches_mass_grading():
+    table = [[1.5e-3, 0.0], [1.8e-3, 15.0], [2.1e-3, 35.0], [2.4e-3, 60.0], [2.7e-3, 82.0], [3.0e-3, 100.0]]
+    d = sample_diameters(table, 20000, seed=3)
+    got = mass_grading(d, [row[0] for row in table])
+    assert np.max(np.abs(got - np.array([row[1] for row in table]))) < 1.0  # percent passing
