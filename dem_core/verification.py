@@ -33,7 +33,7 @@ import numpy as np
 from .contact.damping import damping_from_restitution
 from .contact.params import Interaction
 from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
-                        hertz_impact, hertz_stiffness, rayleigh_time, sphere_mass)
+                        hertz_impact, hertz_stiffness, sphere_mass)
 from .scenes import impacts as scenes
 
 DEFAULT_COURANT = 0.01
@@ -336,7 +336,9 @@ def oblique_oracle(angle, material="al_oxide", radius=T4_RADIUS, speed=T4_SPEED,
         d, fel, cn = forces(y)
         w, vx, om, f = y[1], y[2], y[3], y[4]
         fn = max(fel + cn * w, 0.0) if normal_on else 0.0
-        if mode == 0:
+        if mu == 0.0:
+            df = 0.0                       # frictionless: no spring at all
+        elif mode == 0:
             df = -8.0 * gs * math.sqrt(radius * d) * (vx - radius * om)
         else:
             df = mode * mu * 1.5 * kn * math.sqrt(d) * w
@@ -595,6 +597,7 @@ class SlidingResult:
     duration: float
     normal_force: float
     slip_distance: float
+    max_normal_speed: float
     booked: float
     expected: float
     rigid_body: float
@@ -634,11 +637,14 @@ def sliding_friction(courant=None, fine_steps=200, coarse=1000) -> SlidingResult
     s = sim.state_by_id()
     x0 = float(s["position"][0, 0])
     times, spins = [0.0], [float(s["spin"][0, 1])]
+    vz_max = 0.0
     while sim.step < total:
         n = 1 if sim.step < fine_steps else min(coarse, total - sim.step)
         sim.advance(n, record=(sim.step + n >= total))
+        st = sim.state_by_id()
         times.append(sim.time)
-        spins.append(float(sim.state_by_id()["spin"][0, 1]))
+        spins.append(float(st["spin"][0, 1]))
+        vz_max = max(vz_max, abs(float(st["velocity"][0, 2])))
     s = sim.state_by_id()
     c = sim.contacts()
     overlap = float(c["overlap"][0])
@@ -652,7 +658,7 @@ def sliding_friction(courant=None, fine_steps=200, coarse=1000) -> SlidingResult
     expected = SLIDE_FRICTION * fn * slip
     T = sim.time
     rigid = SLIDE_FRICTION * fn * (SLIDE_SPEED * T - 1.75 * SLIDE_FRICTION * g * T * T)
-    res = SlidingResult(C, T, fn, slip, booked, expected, rigid)
+    res = SlidingResult(C, T, fn, slip, vz_max, booked, expected, rigid)
     res.checks = [
         Check("sliding", "D_friction [J] vs mu F_n slip (trajectory)", expected, booked, TOL_SLIDING),
         Check("sliding", "D_friction [J] vs rigid-body mu m g s(T)", rigid, booked, TOL_SLIDING),
@@ -719,7 +725,7 @@ def _fmt(x):
 
 
 def print_table(checks, out=sys.stdout, header=""):
-    cols = ("case", "quantity", "expected", "measured", "error", "tolerance", "result")
+    cols = ("case", "quantity", "expected", "measured", "rel. error", "tolerance", "result")
     rows = []
     for c in checks:
         err = _fmt(c.error) + (" (abs)" if c.mode == "abs" else "")
@@ -769,11 +775,16 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
     checks += sliding_friction(C).checks
     checks += rolling_friction(C).checks
     print_table(checks, out)
+    conv = oblique_convergence(5.0, courants=(2.0 * C, C))
     n_fail = sum(not c.passed for c in checks)
     print(f"\n{len(checks) - n_fail}/{len(checks)} checks passed in {time.perf_counter() - t0:.1f} s"
           f"; energy error RMS {er.error_rms[0]:.3g} (C={er.courants[0]:g}) and "
           f"{er.error_rms[1]:.3g} (C={er.courants[1]:g}) over {er.steps[0]} / {er.steps[1]} steps",
           file=out)
+    print(f"note (not a check): T4 5 deg rebound spin vs oracle, error {conv['errors'][0]:.3g} at "
+          f"C={2.0 * C:g} and {conv['errors'][1]:.3g} at C={C:g}: observed order "
+          f"{conv['order']:.2f} in dt (the incremental Mindlin spring uses the end-of-step "
+          f"stiffness; a second-order scheme would give 2)", file=out)
     if n_fail:
         print(f"verification FAILED: {n_fail} check(s) out of tolerance", file=out)
     return n_fail == 0

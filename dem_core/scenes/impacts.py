@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from ..contact.params import Interaction
 from ..materials import Material, effective_modulus, hertz_stiffness, rayleigh_time, sphere_mass
