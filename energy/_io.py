@@ -1,0 +1,206 @@
+"""Dataset access shared by ``energy`` and ``postprocess``: opening, names, phases, frames.
+
+The analysis side reads datasets only. It takes the schema's names from ``dem_core.ledger``
+and ``dem_core.scenes.shear_names`` (two modules without imports), loaded by file so that
+reading a dataset does not import ``dem_core``'s package (whose ``__init__`` imports the
+solver and Numba). Where ``dem_core`` is already imported, its modules are used as they are.
+``open_dataset`` and ``frame_contacts`` follow ``dem_core.output.open_run`` and
+``frame_contacts`` (CF contiguous ragged array, ``contact_count(frame)``); a test checks they
+agree.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import os
+import sys
+import weakref
+
+import numpy as np
+
+#: chunks used to open a file lazily (one frame, 2**16 contacts, 4096 samples per chunk)
+LAZY_CHUNKS = {"time": 4096, "frame": 1, "contact": 65536}
+
+
+def _load_names(submodule: str):
+    full = f"dem_core.{submodule}"
+    if full in sys.modules:
+        return sys.modules[full]
+    try:
+        spec = importlib.util.find_spec("dem_core")
+        root = list(spec.submodule_search_locations)[0]
+        path = os.path.join(root, *submodule.split(".")) + ".py"
+        name = f"_grainlab_names_{submodule.replace('.', '_')}"
+        if name in sys.modules:
+            return sys.modules[name]
+        mspec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(mspec)
+        mspec.loader.exec_module(mod)
+        sys.modules[name] = mod
+        return mod
+    except Exception:  # noqa: BLE001 - a names module that gained imports: import it normally
+        return importlib.import_module(full)
+
+
+ledger_names = _load_names("ledger")
+shear_names = _load_names("scenes.shear_names")
+
+
+_OPEN = weakref.WeakValueDictionary()
+
+
+def open_dataset(data, chunks=None):
+    """An ``xarray.Dataset`` from a Dataset (returned as is) or a path.
+
+    ``chunks``: ``None`` reads eagerly on access (numpy), ``"lazy"`` uses ``LAZY_CHUNKS``
+    (dask; for files larger than memory), or any xarray ``chunks`` value.
+
+    A file already opened by this function (and still referenced) is not opened a second
+    time: the open Dataset is returned (rechunked if asked). HDF5 can crash when a NetCDF4
+    file holding a variable-length string variable is opened again while it is open
+    (HDFGroup/hdf5#5359, Unidata/netcdf4-python#1444); grainlab files have one (``wall_name``).
+    """
+    import xarray as xr
+
+    if isinstance(data, xr.Dataset):
+        return data
+    if isinstance(data, (str, os.PathLike)):
+        want = None if chunks is None else (dict(LAZY_CHUNKS) if chunks == "lazy" else chunks)
+        key = os.path.realpath(os.fspath(data))
+        ds = _OPEN.get(key)
+        if ds is not None:
+            # one handle per file: HDF5 can crash when a NetCDF4 file with a variable-length
+            # string variable (``wall_name``) is opened again while it is open
+            if want is not None and not ds.chunks:
+                ds = ds.chunk(want)
+            return ds
+        kw = {"decode_timedelta": False}
+        if want is not None:
+            kw["chunks"] = want
+        ds = xr.open_dataset(key, **kw)
+        _OPEN[key] = ds
+        return ds
+    raise TypeError(f"expected an xarray.Dataset or a path to a grainlab NetCDF file, got {type(data).__name__}")
+
+
+def attr_json(ds, name, default=None):
+    """A JSON-encoded global attribute (``phase_names``, ``wall_names``...)."""
+    raw = ds.attrs.get(name)
+    if raw is None:
+        return [] if default is None else default
+    if isinstance(raw, str):
+        try:
+            return json.loads(raw)
+        except json.JSONDecodeError:
+            return raw.split()
+    return list(np.atleast_1d(raw))
+
+
+def n_particle(ds) -> int:
+    if "n_particle" in ds.attrs:
+        return int(ds.attrs["n_particle"])
+    return int(ds.sizes["particle"])
+
+
+def wall_names(ds) -> list[str]:
+    names = attr_json(ds, "wall_names")
+    nw = int(ds.sizes.get("wall", 0))
+    if len(names) != nw and "wall_name" in ds:
+        names = [str(v) for v in ds["wall_name"].values]
+    if len(names) != nw:
+        names = [f"wall{k}" for k in range(nw)]
+    return [str(n) for n in names]
+
+
+def phase_names(ds) -> list[str]:
+    names = attr_json(ds, "phase_names")
+    if not names and "phase" in ds:
+        names = str(ds["phase"].attrs.get("flag_meanings", "")).split()
+    return [str(n) for n in names]
+
+
+def phase_index(ds, phase) -> int:
+    """Index of ``phase`` (a name from ``phase_names`` or an int)."""
+    names = phase_names(ds)
+    if isinstance(phase, (int, np.integer)):
+        k = int(phase)
+        if not 0 <= k < max(len(names), 1) and names:
+            raise ValueError(f"phase index {k} out of range; the phases are {names}")
+        return k
+    if phase not in names:
+        raise ValueError(f"no phase {phase!r} in this dataset; its phases are {names}")
+    return names.index(phase)
+
+
+def phase_start(ds, phase) -> int:
+    """First time-sample index of ``phase`` (``None``: 0)."""
+    if phase is None:
+        return 0
+    k = phase_index(ds, phase)
+    ph = np.asarray(ds["phase"].values)
+    hit = np.flatnonzero(ph == k)
+    if hit.size == 0:
+        raise ValueError(f"phase {phase!r} has no time samples in this dataset")
+    return int(hit[0])
+
+
+def frame_index(ds, frame=-1, *, time=None, displacement=None) -> int:
+    """A non-negative frame index: ``frame`` (negative counts from the end), or the frame nearest
+    to simulated ``time`` [s], or to the shear ``displacement`` [m] (shear datasets)."""
+    nf = int(ds.sizes.get("frame", 0))
+    if nf == 0:
+        raise ValueError("the dataset has no frames (snapshots)")
+    ft = np.asarray(ds["frame_time"].values, dtype=float)
+    if displacement is not None:
+        if "shear_displacement" not in ds:
+            raise ValueError("displacement= needs a shear dataset (variable shear_displacement)")
+        t = np.asarray(ds["time"].values, dtype=float)
+        u = np.asarray(ds["shear_displacement"].values, dtype=float)
+        ok = np.isfinite(u)
+        if not ok.any():
+            raise ValueError("shear_displacement has no finite samples")
+        u_frame = np.interp(ft, t[ok], u[ok], left=np.nan, right=np.nan)
+        if "shear" in phase_names(ds) and "frame_phase" in ds:
+            u_frame = np.where(np.asarray(ds["frame_phase"].values) == phase_names(ds).index("shear"),
+                               u_frame, np.nan)
+        if not np.isfinite(u_frame).any():
+            raise ValueError("no frame lies in the shear phase")
+        return int(np.nanargmin(np.abs(u_frame - float(displacement))))
+    if time is not None:
+        return int(np.argmin(np.abs(ft - float(time))))
+    k = int(frame)
+    if not -nf <= k < nf:
+        raise IndexError(f"frame {k} out of range: the dataset has {nf} frames")
+    return k % nf
+
+
+def frame_sample(ds, k: int) -> int:
+    """The time-sample index closest to frame k."""
+    t = np.asarray(ds["time"].values, dtype=float)
+    return int(np.argmin(np.abs(t - float(ds["frame_time"].values[k]))))
+
+
+def contact_offsets(ds) -> np.ndarray:
+    counts = np.asarray(ds["contact_count"].values, dtype=np.int64)
+    return np.concatenate([[0], np.cumsum(counts)])
+
+
+def frame_contacts(ds, k: int):
+    """The contacts of frame k (a slice of the ragged ``contact`` dimension; lazy with dask)."""
+    off = contact_offsets(ds)
+    return ds.isel(contact=slice(int(off[k]), int(off[k + 1])))
+
+
+def has_contacts(ds) -> bool:
+    return "contact_i" in ds and "contact_count" in ds
+
+
+def is_shear(ds) -> bool:
+    """True for a shear-box dataset (it has the shear time series)."""
+    return "shear_displacement" in ds and ("shear_stress" in ds or "shear_force_lower" in ds)
+
+
+def values(ds, name, sl=slice(None)):
+    """A time series as a float numpy array."""
+    return np.asarray(ds[name].isel(time=sl).values, dtype=float)

@@ -1,0 +1,611 @@
+"""Figures of a run (matplotlib through ``Figure`` objects; no pyplot state).
+
+Every builder returns a ``matplotlib.figure.Figure`` with constrained layout; every axis is
+labelled with its units; values are shown with an SI prefix chosen from the data (mJ, uJ, kPa...)
+so no axis needs an offset text. The figures follow the paper (Roubtsova & Chekired):
+
+=====================================  ===========================================
+builder                                paper
+=====================================  ===========================================
+``shear_response_figure``              Fig. 3 and 12: tau and epsilon_v against gamma
+``wall_forces_figure``                 Fig. 5: every wall force against time / displacement
+``formula5_figure``                    Fig. 5: the ten Formula-5 terms
+``shear_forces_figure``                Fig. 6: F_st, F_sb and the normal force
+``work_energy_balance_figure``         Fig. 7: work against energy change + dissipation
+``energy_terms_figure``                Fig. 8 and 13: each term (log overview + own panels)
+``energy_maps_figure``                 Fig. 9 and 14: energies among the particles (x-z)
+``energy_distribution_figure``         distribution of the per-particle energies
+``force_network_figure``               Fig. 10 and 16: force network at chosen displacements
+``fabric_figure``                      contact-normal rose
+``external_work_figure``               Fig. 15: work of the external forces
+``overlay_figure``                     several runs: one quantity, one curve per run
+=====================================  ===========================================
+
+``text_overlaps(fig)`` lists overlapping texts (labels, titles, tick labels, legends); the tests
+require it to be empty for every figure.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+
+import energy
+from energy._io import frame_index, is_shear, open_dataset, wall_names
+
+from . import forces as _forces
+from . import shear as _shear
+
+_PREFIXES = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, "µ"), (1e-3, "m"), (1.0, ""), (1e3, "k"),
+             (1e6, "M"), (1e9, "G")]
+_DPI = 110
+
+
+# ------------------------------------------------------------------ helpers
+def _figure(nrows=1, ncols=1, width=7.0, height=4.5, **kw):
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def si_scale(values, unit):
+    """(factor, label): multiply the values by factor and label the axis with the prefixed unit."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    m = float(np.max(np.abs(v))) if v.size else 0.0
+    if m == 0.0:
+        return 1.0, unit
+    scale, prefix = _PREFIXES[0]
+    for s, p in _PREFIXES:
+        if m >= s:
+            scale, prefix = s, p
+    return 1.0 / scale, f"{prefix}{unit}"
+
+
+def _plain(ax):
+    for axis in (ax.xaxis, ax.yaxis):
+        fmt = axis.get_major_formatter()
+        if hasattr(fmt, "set_useOffset"):
+            fmt.set_useOffset(False)
+        if hasattr(fmt, "set_scientific"):
+            fmt.set_scientific(False)
+
+
+def save(fig, path, dpi=_DPI):
+    """Write a figure (PNG by the extension) and return the path."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def run_label(ds, k=None):
+    """A short label for a run: its file name, else its title."""
+    src = ds.encoding.get("source") if hasattr(ds, "encoding") else None
+    if src:
+        return os.path.splitext(os.path.basename(src))[0]
+    title = ds.attrs.get("title", "")
+    return title if title else f"run {k if k is not None else ''}".strip()
+
+
+def _abscissa(ds, sl_index=None, prefer_displacement=True):
+    """(values, label) of the x axis: the shear displacement [mm] in a shear dataset, else time [s]."""
+    t = np.asarray(ds["time"].values, dtype=float)
+    if prefer_displacement and is_shear(ds):
+        u = np.asarray(ds["shear_displacement"].values, dtype=float)
+        x, lab = u * 1e3, "shear displacement u [mm]"
+    else:
+        x, lab = t, "time [s]"
+    return (x if sl_index is None else x[sl_index]), lab
+
+
+def _legend(ax, n_items, **kw):
+    if n_items:
+        ax.legend(fontsize="small", **kw)
+
+
+def text_overlaps(fig, tol=0.5):
+    """Pairs of visible texts (titles, axis labels, tick labels, offset texts, legends,
+    colorbar labels, suptitle) whose bounding boxes overlap by more than ``tol`` pixels."""
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    items = []
+
+    def add(artist, name):
+        if artist is None or not artist.get_visible():
+            return
+        if hasattr(artist, "get_text") and not artist.get_text().strip():
+            return
+        bb = artist.get_window_extent(renderer)
+        if bb.width > 0 and bb.height > 0:
+            items.append((name, bb))
+
+    for n, ax in enumerate(fig.axes):
+        add(ax.title, f"ax{n}.title")
+        add(ax._left_title, f"ax{n}.left_title")
+        add(ax._right_title, f"ax{n}.right_title")
+        add(ax.xaxis.label, f"ax{n}.xlabel")
+        add(ax.yaxis.label, f"ax{n}.ylabel")
+        add(ax.xaxis.offsetText, f"ax{n}.xoffset")
+        add(ax.yaxis.offsetText, f"ax{n}.yoffset")
+        if ax.name != "polar":
+            for axis, lim in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+                lo, hi = min(lim), max(lim)
+                span = hi - lo
+                for tick in axis.get_major_ticks():
+                    loc = tick.get_loc()
+                    if lo - 1e-9 * span <= loc <= hi + 1e-9 * span:
+                        add(tick.label1, f"ax{n}.tick{loc:.6g}")
+                        add(tick.label2, f"ax{n}.tick2_{loc:.6g}")
+        for k, txt in enumerate(ax.texts):
+            add(txt, f"ax{n}.text{k}")
+        leg = ax.get_legend()
+        if leg is not None and leg.get_visible():
+            items.append((f"ax{n}.legend", leg.get_window_extent(renderer)))
+    for k, leg in enumerate(fig.legends):
+        items.append((f"fig.legend{k}", leg.get_window_extent(renderer)))
+    if fig._suptitle is not None:
+        add(fig._suptitle, "suptitle")
+    bad = []
+    for a in range(len(items)):
+        na, ba = items[a]
+        for b in range(a + 1, len(items)):
+            nb, bb = items[b]
+            w = min(ba.x1, bb.x1) - max(ba.x0, bb.x0)
+            h = min(ba.y1, bb.y1) - max(ba.y0, bb.y0)
+            if w > tol and h > tol:
+                bad.append((na, nb))
+    return bad
+
+
+def _as_list(runs):
+    if isinstance(runs, (list, tuple)):
+        return [open_dataset(r) for r in runs]
+    return [open_dataset(runs)]
+
+
+# ------------------------------------------------------------------ shear (Fig. 3, 5, 6, 12)
+def shear_response_figure(runs, labels=None):
+    """Shear stress and vertical strain against shear strain (paper Fig. 3 / 12); one curve per run."""
+    dss = _as_list(runs)
+    labels = labels or [run_label(d, k) for k, d in enumerate(dss)]
+    resp = [_shear.shear_response(d) for d in dss]
+    fig, ax = _figure(1, 2, 11, 4.3)
+    fs, fl = si_scale(np.concatenate([r.curve["tau"].values for r in resp]), "Pa")
+    for r, lab in zip(resp, labels):
+        g = r.curve["gamma"].values * 100
+        ax[0, 0].plot(g, r.curve["tau"].values * fs, label=lab)
+        v = r.values
+        ax[0, 0].plot([v["gamma_at_peak"] * 100], [v["tau_peak"] * fs], "o", ms=4, color=ax[0, 0].lines[-1].get_color())
+        if "epsilon_v" in r.curve:
+            ax[0, 1].plot(g, r.curve["epsilon_v"].values * 100, label=lab)
+    ax[0, 0].set(xlabel="shear strain γ [%]", ylabel=f"shear stress τ [{fl}]", title="shear stress (dot: peak)")
+    ax[0, 1].set(xlabel="shear strain γ [%]", ylabel="vertical strain ε_v [%] (dilation > 0)", title="vertical strain")
+    ax[0, 1].axhline(0.0, color="0.6", lw=0.6)
+    for a in ax[0]:
+        _plain(a)
+        _legend(a, len(dss))
+    return fig
+
+
+def wall_forces_figure(ds, against="auto"):
+    """Every wall's force on the particles, one panel per component, one curve per wall (Fig. 5)."""
+    ds = open_dataset(ds)
+    wf = _forces.wall_forces(ds)
+    x, xl = _abscissa(ds, prefer_displacement=(against != "time"))
+    keep = np.isfinite(x)
+    f = wf["total"].values
+    fs, fl = si_scale(f[keep], "N")
+    names = wall_names(ds)
+    fig, ax = _figure(1, 3, 13, 4.6, sharex=True)
+    for c, comp in enumerate("xyz"):
+        a = ax[0, c]
+        for w, name in enumerate(names):
+            a.plot(x[keep], f[keep, w, c] * fs, lw=1, label=name)
+        a.set(xlabel=xl, ylabel=f"F_{comp} of the wall on the particles [{fl}]", title=f"{comp} component")
+        _plain(a)
+    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside right upper", fontsize="small", title="wall")
+    return fig
+
+
+def formula5_figure(ds):
+    """The ten Formula-5 terms of the upper and lower halves against the shear displacement (Fig. 5)."""
+    ds = open_dataset(ds)
+    f5 = _shear.formula5_terms(ds)
+    idx = _shear.shear_samples(ds)
+    x = np.asarray(ds["shear_displacement"].values, dtype=float)[idx] * 1e3
+    fig, ax = _figure(1, 2, 11, 4.5)
+    allv = [f5[k].values[idx] for k in f5.data_vars]
+    fs, fl = si_scale(np.concatenate(allv) if allv else [0.0], "N")
+    for a, table, total, title in ((ax[0, 0], _shear.FORMULA5_UPPER, "F_st", "upper half"),
+                                   (ax[0, 1], _shear.FORMULA5_LOWER, "F_sb", "lower half")):
+        n = 0
+        for term, entry in table.items():
+            walls, sign = _shear.formula5_entry(entry)
+            if term in f5:
+                a.plot(x, f5[term].values[idx] * fs, lw=1, label=f"{'+' if sign > 0 else '-'}{term} ({walls[0]})")
+                n += 1
+        if total in f5:
+            a.plot(x, f5[total].values[idx] * fs, "k", lw=1.6, label=total)
+            n += 1
+        a.set(xlabel="shear displacement u [mm]", ylabel=f"force [{fl}]", title=f"Formula 5, {title}")
+        _plain(a)
+        _legend(a, n, ncol=2)
+    return fig
+
+
+def shear_forces_figure(ds):
+    """F_st, F_sb and the normal force against the shear displacement (Fig. 6); below, the
+    Formula-5 equilibrium F_st - F_sb against the x-momentum rate."""
+    ds = open_dataset(ds)
+    r = _shear.shear_response(ds)
+    c = r.curve
+    x = c["u"].values * 1e3
+    fig, ax = _figure(2, 1, 8, 7.0, height_ratios=[2, 1])
+    keys = [k for k in ("F_st", "F_sb", "normal_force") if k in c]
+    fs, fl = si_scale(np.concatenate([c[k].values for k in keys]), "N")
+    lab = {"F_st": "F_st (upper half)", "F_sb": "F_sb (lower half)", "normal_force": "normal force on the cap"}
+    for k in keys:
+        ax[0, 0].plot(x, c[k].values * fs, label=lab[k])
+    ax[0, 0].set(xlabel="shear displacement u [mm]", ylabel=f"force [{fl}]",
+                 title="shear forces (Formula 5) and normal force")
+    _legend(ax[0, 0], len(keys))
+    if "F_st" in c and "F_sb" in c:
+        d = c["F_st"].values - c["F_sb"].values
+        series = [d] + ([c["momentum_rate_x"].values] if "momentum_rate_x" in c else [])
+        gs, gl = si_scale(np.concatenate(series), "N")
+        ax[1, 0].plot(x, d * gs, label="F_st - F_sb")
+        if "momentum_rate_x" in c:
+            ax[1, 0].plot(x, c["momentum_rate_x"].values * gs, "--", label="dp_x/dt")
+        ax[1, 0].set(ylabel=f"force [{gl}]")
+        _legend(ax[1, 0], 2)
+    ax[1, 0].set(xlabel="shear displacement u [mm]")
+    for a in ax[:, 0]:
+        _plain(a)
+    return fig
+
+
+# ------------------------------------------------------------------ energy (Fig. 7, 8, 13, 15)
+def _energy_x(ds, tr):
+    if "shear_displacement" in tr.coords and np.isfinite(tr["shear_displacement"].values).any():
+        return tr["shear_displacement"].values * 1e3, "shear displacement u [mm]"
+    return tr["time"].values, "time [s]"
+
+
+def work_energy_balance_figure(ds, phase=None):
+    """Work of the boundaries against energy change + dissipation, with the work of each
+    moving wall split into its normal and tangential parts (Fig. 7); below, the residual."""
+    ds = open_dataset(ds)
+    b = energy.balance(ds, phase)
+    tr = energy.terms(ds, phase)
+    x, xl = _energy_x(ds, tr)
+    W, D, dE = tr["work"].values, tr["dissipation"].values, tr["state_change"].values
+    fig, ax = _figure(2, 1, 8.5, 7.5, height_ratios=[2, 1])
+    es, el = si_scale(np.concatenate([W, D, dE, dE + D]), "J")
+    a = ax[0, 0]
+    a.plot(x, W * es, "k", lw=2, label="W: work of the boundaries")
+    a.plot(x, (dE + D) * es, "--", color="tab:red", lw=1.5, label="dE_state + D")
+    a.plot(x, D * es, color="tab:orange", label="D: total dissipation")
+    a.plot(x, dE * es, color="tab:blue", label="dE_state: state energy change")
+    n = 4
+    if "wall_force_normal" in ds and "wall_velocity" in ds:
+        split = energy.boundary_work_split(ds, phase)
+        size = np.max(np.abs(split["sampled_total"].values), axis=0) if split.sizes["time"] else np.zeros(0)
+        moving = [int(k) for k in np.argsort(-size) if size[k] > 0][:5]
+        for k in moving:
+            name = str(split["wall"].values[k])
+            a.plot(x, split["normal"].values[:, k] * es, ":", lw=1.2, label=f"normal-force work of {name}")
+            n += 1
+    a.set(xlabel=xl, ylabel=f"energy [{el}]", title=f"work-energy balance ({b.phase})")
+    _legend(a, n)
+    rs, rl = si_scale(b.series["residual"].values, "J")
+    ax[1, 0].plot(x, b.series["residual"].values * rs, color="tab:purple",
+                  label=f"R = W - dE - D (max abs(R) / exchanged = {b.summary['residual_relative']:.1e})")
+    ax[1, 0].axhline(0.0, color="0.6", lw=0.6)
+    ax[1, 0].set(xlabel=xl, ylabel=f"residual [{rl}]")
+    _legend(ax[1, 0], 1)
+    for a in ax[:, 0]:
+        _plain(a)
+    return fig
+
+
+def energy_terms_figure(ds, phase=None):
+    """Each ledger term since the start (Fig. 8 / 13): a log-scale overview of abs(change) of all
+    terms, then one panel per term on its own linear scale, so the small terms are visible."""
+    ds = open_dataset(ds)
+    tr = energy.terms(ds, phase)
+    x, xl = _energy_x(ds, tr)
+    names = energy.term_names(ds)
+    n = len(names) + 1
+    ncol = 4
+    nrow = math.ceil(n / ncol)
+    fig, ax = _figure(nrow, ncol, 15, 3.0 * nrow + 0.6)
+    flat = ax.ravel()
+    over = flat[0]
+    plotted = 0
+    for t in names:
+        v = np.abs(tr[t].values)
+        if np.any(v > 0):
+            over.plot(x, np.where(v > 0, v, np.nan), lw=1, label=energy.symbol(t))
+            plotted += 1
+    if plotted:
+        over.set_yscale("log")
+    over.set(xlabel=xl, ylabel="abs(change) [J]", title="all terms, log scale")
+    if plotted:
+        over.legend(fontsize="x-small", ncol=2)
+    for a, t in zip(flat[1:], names):
+        v = tr[t].values
+        s, lab = si_scale(v, "J")
+        a.plot(x, v * s, lw=1.2, color="tab:blue")
+        a.set(xlabel=xl, ylabel=f"change [{lab}]", title=f"{energy.symbol(t)}: {t.replace('dissipated_', '').replace('_', ' ')}")
+        a.title.set_fontsize("medium")
+        _plain(a)
+    for a in flat[n:]:
+        a.set_visible(False)
+    fig.suptitle(f"energy terms since the start of {tr.attrs['phase']}")
+    return fig
+
+
+def external_work_figure(ds, phase=None):
+    """Work of the external forces (Fig. 15): each wall that works and the total, with the
+    normal / tangential split of each wall from the sampled forces."""
+    ds = open_dataset(ds)
+    tr = energy.terms(ds, phase)
+    x, xl = _energy_x(ds, tr)
+    fig, ax = _figure(1, 2, 12, 4.6)
+    W = tr["work"].values
+    ww = tr["work_boundary_wall"].values if "work_boundary_wall" in tr else np.zeros((W.size, 0))
+    s, lab = si_scale(np.concatenate([W, ww.ravel()]), "J")
+    ax[0, 0].plot(x, W * s, "k", lw=2, label="total W_b")
+    n = 1
+    for k, name in enumerate(tr["wall"].values if "wall" in tr.coords else []):
+        if np.any(ww[:, k] != 0):
+            ax[0, 0].plot(x, ww[:, k] * s, lw=1, color=f"C{k % 10}", label=f"wall {name}")
+            n += 1
+    ax[0, 0].set(xlabel=xl, ylabel=f"work [{lab}]", title="work of the walls (ledger)")
+    _legend(ax[0, 0], n)
+    a = ax[0, 1]
+    m = 0
+    if "wall_force_normal" in ds and "wall_velocity" in ds:
+        split = energy.boundary_work_split(ds, phase)
+        vals = np.concatenate([split["normal"].values.ravel(), split["tangential"].values.ravel()])
+        s2, lab2 = si_scale(vals, "J")
+        big = float(np.max(np.abs(vals))) if vals.size else 0.0
+        for k, name in enumerate(split["wall"].values):
+            if np.any(split["sampled_total"].values[:, k] != 0):
+                color = f"C{k % 10}"
+                a.plot(x, split["normal"].values[:, k] * s2, lw=1, color=color, label=f"{name}: normal")
+                if np.max(np.abs(split["tangential"].values[:, k])) > 0.01 * big:
+                    a.plot(x, split["tangential"].values[:, k] * s2, "--", lw=1, color=color,
+                           label=f"{name}: tangential")
+                m += 1
+        a.set(ylabel=f"work [{lab2}]")
+    else:
+        a.set(ylabel="work [J]")
+    a.set(xlabel=xl, title="normal / tangential (dashed, if > 1 %) parts, sampled forces")
+    if m == 0:
+        a.text(0.5, 0.5, "no wall moved", transform=a.transAxes, ha="center", va="center")
+    _legend(a, m)
+    for a in ax[0]:
+        _plain(a)
+    return fig
+
+
+# ------------------------------------------------------------------ maps (Fig. 9, 14)
+def energy_maps_figure(emaps, fields=None):
+    """Per-particle energies binned in the x-z plane (Fig. 9 / 14), log colour scale, with the
+    shear band (dashed) on the dissipation panels and the dissipation profile along z."""
+    fields = fields or emaps.fields
+    n = len(fields) + (1 if emaps.band is not None else 0)
+    ncol = min(4, n)
+    nrow = math.ceil(n / ncol)
+    g = emaps.grid
+    xe, ze = np.asarray(g.attrs["x_edges"]) * 1e3, np.asarray(g.attrs["z_edges"]) * 1e3
+    aspect = (ze[-1] - ze[0]) / max(xe[-1] - xe[0], 1e-12)
+    h_ax = min(3.2 * aspect, 5.0)           # the panel's data box [in], equal aspect
+    w_ax = h_ax / aspect
+    fig, ax = _figure(nrow, ncol, (w_ax + 2.6) * ncol, (h_ax + 1.2) * nrow + 0.5)
+    flat = ax.ravel()
+    for a, f in zip(flat, fields):
+        v = np.asarray(g[f].values, dtype=float)
+        pos = v[v > 0]
+        if pos.size:
+            norm = LogNorm(vmin=max(pos.min(), pos.max() * 1e-6), vmax=pos.max())
+            im = a.pcolormesh(xe, ze, np.where(v > 0, v, np.nan), norm=norm, cmap="viridis")
+            cb = fig.colorbar(im, ax=a)
+            cb.set_label("energy per bin [J]")
+        else:
+            a.text(0.5, 0.5, "zero everywhere", transform=a.transAxes, ha="center", va="center", fontsize="small")
+        a.set_xlim(xe[0], xe[-1])
+        a.set_ylim(ze[0], ze[-1])
+        if emaps.band is not None and f.startswith("dissipated"):
+            for zz in (emaps.band.z_low, emaps.band.z_high):
+                a.axhline(zz * 1e3, color="w", ls="--", lw=1)
+        a.set(xlabel="x [mm]", ylabel="z [mm]", title=f.replace("dissipated_", "D: ").replace("_", " "))
+        a.set_aspect("equal", adjustable="box")
+    if emaps.band is not None:
+        a = flat[len(fields)]
+        b = emaps.band
+        s, lab = si_scale(b.profile, "J/m")
+        a.plot(b.profile * s, b.profile_z * 1e3, color="tab:red")
+        a.axhspan(b.z_low * 1e3, b.z_high * 1e3, color="tab:red", alpha=0.15,
+                  label=f"band: {b.fraction:.0%} of D in {b.thickness * 1e3:.2f} mm")
+        a.set(xlabel=f"dissipation per height [{lab}]", ylabel="z [mm]", title="dissipation profile")
+        _legend(a, 1, loc="lower right")
+        _plain(a)
+    for a in flat[n:]:
+        a.set_visible(False)
+    ph = "" if emaps.baseline_frame is None else f", dissipation since frame {emaps.baseline_frame}"
+    fig.suptitle(f"energies among the particles at frame {emaps.frame} (t = {emaps.time:.4g} s{ph})")
+    return fig
+
+
+def energy_distribution_figure(emaps, fields=None, bins=30):
+    """Distribution of each per-particle energy among the particles: log-binned histograms of
+    the positive values, one step curve per field in one log-log axes, and the share of the
+    field's total held by the most energetic particles."""
+    fields = fields or emaps.fields
+    fig, ax = _figure(1, 2, 12, 4.6)
+    a, b = ax[0, 0], ax[0, 1]
+    n = 0
+    for f in fields:
+        counts, edges = emaps.distribution(f, bins=bins)
+        if counts.sum():
+            a.stairs(counts, edges, lw=1.2, label=f.replace("dissipated_", "D: ").replace("_", " "))
+            v = np.sort(np.asarray(emaps.particles[f].values, dtype=float))[::-1]
+            tot = v.sum()
+            if tot > 0:
+                share = np.cumsum(v) / tot
+                b.plot(100.0 * np.arange(1, v.size + 1) / v.size, 100.0 * share, lw=1.2)
+            n += 1
+    if n:
+        a.set_xscale("log")
+        a.set_yscale("log")
+    a.set(xlabel="energy of a particle [J]", ylabel="number of particles [1]", title="histograms (log bins)")
+    b.set(xlabel="most energetic particles [% of all]", ylabel="share of the total [%]",
+          title="concentration of each energy", xlim=(0, 100), ylim=(0, 100))
+    b.plot([0, 100], [0, 100], color="0.6", lw=0.8, ls=":")
+    if n:
+        fig.legend(*a.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
+    fig.suptitle(f"distribution among the particles, frame {emaps.frame}")
+    return fig
+
+
+# ------------------------------------------------------------------ forces (Fig. 10, 16)
+def force_network_figure(ds, frames=None, displacements=None, include_walls=True, max_width=4.0, slab=None):
+    """Force network in the x-z plane at chosen frames or shear displacements [m]; line width
+    proportional to the normal force, on one scale for all panels; sliding contacts in red."""
+    ds = open_dataset(ds)
+    if displacements is not None:
+        ks = [frame_index(ds, displacement=u) for u in displacements]
+    else:
+        nf = int(ds.sizes["frame"])
+        ks = [frame_index(ds, f) for f in (frames if frames is not None else [0, nf // 2, -1])]
+    nets = [_forces.force_network(ds, k, include_walls=include_walls, slab=slab) for k in ks]
+    fmax = max([float(n["force_normal"].max()) if n.sizes["segment"] else 0.0 for n in nets] + [0.0])
+    pos = np.asarray(ds["position"].isel(frame=ks[-1]).values, dtype=float)
+    r = float(np.max(ds["radius"].values)) if ds.sizes.get("particle", 0) else 0.0
+    xr_ = (pos[:, 0].min() - r, pos[:, 0].max() + r)
+    zr_ = (pos[:, 2].min() - r, pos[:, 2].max() + r)
+    aspect = (zr_[1] - zr_[0]) / max(xr_[1] - xr_[0], 1e-12)
+    ncol = len(nets)
+    fig, ax = _figure(1, ncol, 4.2 * ncol, min(4.2 * aspect, 8.0) + 1.2)
+    for a, net, k in zip(ax[0], nets, ks):
+        fn = net["force_normal"].values
+        widths = max_width * fn / fmax if fmax > 0 else np.zeros_like(fn)
+        segs = np.stack([np.stack([net["a0"].values, net["b0"].values], 1),
+                         np.stack([net["a1"].values, net["b1"].values], 1)], 1) * 1e3
+        colors = np.where(net["sliding"].values[:, None], [[0.85, 0.1, 0.1, 1]], [[0.1, 0.1, 0.1, 1]])
+        colors = np.where(net["is_wall"].values[:, None], [[0.2, 0.4, 0.9, 1]], colors)
+        a.add_collection(LineCollection(segs, linewidths=np.maximum(widths, 0.05), colors=colors))
+        a.set_xlim(xr_[0] * 1e3, xr_[1] * 1e3)
+        a.set_ylim(zr_[0] * 1e3, zr_[1] * 1e3)
+        a.set_aspect("equal", adjustable="box")
+        if is_shear(ds):
+            u = np.interp(float(ds["frame_time"].values[k]), ds["time"].values,
+                          np.nan_to_num(np.asarray(ds["shear_displacement"].values, dtype=float)))
+            title = f"u = {u * 1e3:.2f} mm (frame {k})"
+        else:
+            title = f"t = {float(ds['frame_time'].values[k]):.3g} s (frame {k})"
+        a.set(xlabel="x [mm]", ylabel="z [mm]", title=title)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color="k", lw=max_width, label=f"max |F_n| = {fmax:.3g} N"),
+               Line2D([], [], color="k", lw=max_width / 2, label=f"|F_n| = {fmax / 2:.3g} N"),
+               Line2D([], [], color=(0.85, 0.1, 0.1), lw=1.5, label="sliding contact"),
+               Line2D([], [], color=(0.2, 0.4, 0.9), lw=1.5, label="wall contact")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize="small",
+               title="line width proportional to the normal force")
+    return fig
+
+
+def fabric_figure(ds, frames=None, bins=36):
+    """Rose of contact-normal orientations in the x-z plane (polar histogram), per frame."""
+    ds = open_dataset(ds)
+    nf = int(ds.sizes["frame"])
+    ks = [frame_index(ds, f) for f in (frames if frames is not None else [0, -1])]
+    fig = Figure(figsize=(4.2 * len(ks), 4.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    for n, k in enumerate(ks):
+        a = fig.add_subplot(1, len(ks), n + 1, projection="polar")
+        fb = _forces.fabric(ds, k, bins=bins)
+        width = np.diff(fb.angle_edges)
+        total = max(fb.counts.sum(), 1)
+        a.bar(fb.angle_centres, fb.counts / total, width=width, bottom=0.0, alpha=0.7, edgecolor="k", lw=0.3)
+        if fb.n_contacts == 0:
+            a.set_ylim(0.0, 1.0)
+            a.text(0.5, 0.5, "no particle-particle contacts", transform=a.transAxes, ha="center",
+                   va="center", fontsize="small", bbox={"fc": "w", "ec": "none"})
+        a.set_title(f"frame {k} of {nf}: {fb.n_contacts} contacts\nanisotropy {fb.anisotropy:.2f}, "
+                    f"major axis {np.degrees(fb.principal_angle):.0f}° from x", fontsize="small")
+        a.set_xlabel("angle of the normal in the x-z plane [deg], share of contacts [1]", fontsize="x-small")
+        a.tick_params(labelsize="x-small")
+    return fig
+
+
+# ------------------------------------------------------------------ several runs
+_OVERLAY_UNITS = {"tau": ("shear stress τ", "Pa"), "epsilon_v": ("vertical strain ε_v", "%"),
+                  "stress_ratio": ("stress ratio τ/σ_n", "1"), "sigma_n": ("normal stress σ_n", "Pa"),
+                  "F_st": ("F_st", "N"), "F_sb": ("F_sb", "N"), "dilation_angle": ("dilation angle", "deg"),
+                  "normal_force": ("normal force", "N")}
+
+
+def overlay_figure(runs, quantity, labels=None, phase=None):
+    """One quantity of several runs in one axes, one curve per run.
+
+    ``quantity``: a shear-curve key (tau, epsilon_v, stress_ratio, sigma_n, F_st, F_sb,
+    dilation_angle, normal_force; against gamma), an energy term name, ``work``,
+    ``dissipation``, ``state_change`` or ``residual`` (against time, or the shear displacement
+    for shear runs), or ``closure_residual_relative``.
+    """
+    dss = _as_list(runs)
+    labels = labels or [run_label(d, k) for k, d in enumerate(dss)]
+    fig, ax = _figure(1, 1, 7.5, 4.5)
+    a = ax[0, 0]
+    if quantity in _OVERLAY_UNITS:
+        name, unit = _OVERLAY_UNITS[quantity]
+        curves = [_shear.shear_response(d).curve for d in dss]
+        if unit == "%":
+            f, lab = 100.0, "%"
+        elif unit in ("1", "deg"):
+            f, lab = 1.0, unit
+        else:
+            f, lab = si_scale(np.concatenate([c[quantity].values for c in curves if quantity in c]), unit)
+        for c, l in zip(curves, labels):
+            if quantity in c:
+                a.plot(c["gamma"].values * 100, c[quantity].values * f, label=l)
+        a.set(xlabel="shear strain γ [%]", ylabel=f"{name} [{lab}]")
+    elif quantity == "closure_residual_relative":
+        for d, l in zip(dss, labels):
+            b = energy.balance(d, phase)
+            a.semilogy(b.series["time"].values, np.maximum(b.series["residual_relative"].values, 1e-300), label=l)
+        a.set(xlabel="time [s]", ylabel="abs(R) / energy exchanged [1]")
+    else:
+        trs = [energy.terms(d, phase) for d in dss]
+        if any(quantity not in t for t in trs):
+            missing = [l for t, l in zip(trs, labels) if quantity not in t]
+            raise ValueError(f"quantity {quantity!r} is not in run(s) {missing}")
+        s, lab = si_scale(np.concatenate([t[quantity].values for t in trs]), "J")
+        xls = set()
+        for d, t, l in zip(dss, trs, labels):
+            x, xl = _energy_x(d, t)
+            xls.add(xl)
+            a.plot(x, t[quantity].values * s, label=l)
+        a.set(xlabel=" / ".join(sorted(xls)), ylabel=f"{quantity.replace('_', ' ')} since the start [{lab}]")
+    a.set_title(f"{quantity}: {len(dss)} runs")
+    _plain(a)
+    _legend(a, len(dss))
+    return fig
+
+
+__all__ = ["shear_response_figure", "wall_forces_figure", "formula5_figure", "shear_forces_figure",
+           "work_energy_balance_figure", "energy_terms_figure", "external_work_figure", "energy_maps_figure",
+           "energy_distribution_figure", "force_network_figure", "fabric_figure", "overlay_figure",
+           "text_overlaps", "save", "si_scale", "run_label"]

@@ -1,0 +1,262 @@
+"""Markdown reports with PNG figures: ``make_report(paths, outdir, command=...)``.
+
+The report is headed by the exact command that regenerates it. Per run: the scene title, the
+model choices (``contact_model``), dt and C, the energy closure table (whole run, and the
+shear phase of a shear run), the shear response (shear runs), the energy-map statistics and
+the figures of ``postprocess.plots``. With several runs, an overlay section draws one figure
+per quantity with one curve per run. Files are opened lazily (dask chunks of one frame), so a
+dataset larger than memory is read a frame at a time.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shlex
+
+import numpy as np
+
+import energy
+from energy._io import frame_index, is_shear, open_dataset, phase_names
+
+from . import plots as P
+from . import shear as _shear
+
+
+#: the report's file name in ``outdir`` (README.md: shown by code browsers for the folder)
+REPORT_NAME = "README.md"
+
+
+def default_command(paths, outdir):
+    """The CLI line that regenerates a report of ``paths`` into ``outdir``."""
+    return "grainlab report " + " ".join(shlex.quote(os.fspath(p)) for p in paths) + f" -o {shlex.quote(os.fspath(outdir))}"
+
+
+def _fmt(v, unit=""):
+    if v is None:
+        return "-"
+    if isinstance(v, (float, np.floating)):
+        if math.isnan(v):
+            return "-"
+        return f"{v:.4g}" + (f" {unit}" if unit else "")
+    return f"{v}" + (f" {unit}" if unit else "")
+
+
+def _meta_table(ds, path):
+    a = ds.attrs
+    rows = [("file", f"`{path}`"), ("scene title", a.get("title", "-")), ("run status", a.get("run_status", "-")),
+            ("software", a.get("source", "-")), ("git revision", a.get("git_revision", "-")),
+            ("contact model", f"`{a.get('contact_model', '-')}`"), ("tangential model", a.get("tangential_model", "-")),
+            ("time step dt", _fmt(float(a["dt"]), "s") if "dt" in a else "-"),
+            ("Courant number C", _fmt(float(a["courant"])) if "courant" in a else "-"),
+            ("time step definition", a.get("time_step_definition", "-")),
+            ("normal force clamp", a.get("normal_force_clamp", "-")),
+            ("particles", _fmt(int(ds.sizes.get("particle", 0)))), ("walls", ", ".join(energy.wall_names(ds)) or "-"),
+            ("time samples / frames", f"{ds.sizes.get('time', 0)} / {ds.sizes.get('frame', 0)}"),
+            ("simulated time", _fmt(float(ds["time"].values[-1]), "s") if ds.sizes.get("time", 0) else "-"),
+            ("phases", ", ".join(phase_names(ds)) or "-"),
+            ("wall-clock / compile time", f"{_fmt(a.get('wall_seconds'), 's')} / {_fmt(a.get('compile_seconds'), 's')}")]
+    for key in _shear.SHEAR_ATTRS:
+        if key in a:
+            rows.append((key, _fmt(a[key])))
+    lines = ["| item | value |", "|---|---|"] + [f"| {k} | {str(v).replace('|', '/')} |" for k, v in rows]
+    return "\n".join(lines)
+
+
+def _df_markdown(df, float_fmt="{:.4g}"):
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        cells = []
+        for c in cols:
+            v = r[c]
+            cells.append(float_fmt.format(v) if isinstance(v, (float, np.floating)) and math.isfinite(v)
+                         else ("-" if isinstance(v, (float, np.floating)) else str(v)))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+class _Writer:
+    def __init__(self, outdir, dpi):
+        self.outdir, self.dpi, self.lines, self.figures = outdir, dpi, [], []
+
+    def add(self, *text):
+        self.lines.extend(text)
+
+    def figure(self, build, name, caption):
+        """Build a figure, save it as PNG and reference it; a failure is reported in the text."""
+        try:
+            fig = build()
+        except Exception as exc:  # noqa: BLE001 - one missing figure must not lose the report
+            self.add(f"*{caption}: not drawn ({type(exc).__name__}: {exc})*", "")
+            return None
+        path = os.path.join(self.outdir, name)
+        P.save(fig, path, dpi=self.dpi)
+        del fig
+        self.figures.append(path)
+        self.add(f"![{caption}]({name})", "", f"*{caption}*", "")
+        return path
+
+
+def _shear_frames(ds, resp):
+    """Frames for the force networks of a shear run: start of shear, peak, end."""
+    u = [0.0, resp.values.get("u_at_peak", float("nan")), float(np.nanmax(resp.curve["u"].values))]
+    ks = []
+    for x in u:
+        if math.isfinite(x):
+            try:
+                k = frame_index(ds, displacement=x)
+            except ValueError:
+                continue
+            if k not in ks:
+                ks.append(k)
+    return ks
+
+
+def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=110, chunks="lazy",
+                labels=None, overlays=None):
+    """Write ``outdir/README.md`` and its PNG figures for one or several runs; returns the path.
+
+    Parameters
+    ----------
+    paths : a path (or Dataset) or a list of them
+    outdir : output folder (created)
+    command : the exact command line that regenerates the report (default: the equivalent
+        ``grainlab report ...`` line)
+    frame : the frame of the energy maps of a non-shear run (shear runs: the last shear frame)
+    tolerance : closure tolerance of the verdicts
+    chunks : how files are opened (``"lazy"``: dask, one frame per chunk; ``None``: eagerly)
+    labels : names of the runs in the overlays (default: the file names)
+    overlays : quantities overlaid when there are several runs (default: tau, epsilon_v and
+        stress_ratio for shear runs, every common energy term, dissipation, work and the
+        relative closure residual ``closure``); see ``plots.overlay_figure``
+    """
+    if isinstance(paths, (str, os.PathLike)) or not isinstance(paths, (list, tuple)):
+        paths = [paths]
+    if not paths:
+        raise ValueError("make_report needs at least one run")
+    os.makedirs(outdir, exist_ok=True)
+    shown = [p if isinstance(p, (str, os.PathLike)) else f"<dataset {k + 1}>" for k, p in enumerate(paths)]
+    command = command or default_command(shown, outdir)
+    dss = [open_dataset(p, chunks=chunks) if isinstance(p, (str, os.PathLike)) else open_dataset(p) for p in paths]
+    labels = labels or [os.path.splitext(os.path.basename(os.fspath(s)))[0] if isinstance(s, (str, os.PathLike)) else s
+                        for s in shown]
+    if len(set(labels)) < len(labels):
+        labels = [f"{k + 1}: {l}" for k, l in enumerate(labels)]
+    w = _Writer(outdir, dpi)
+    w.add("# grainlab report", "", "Regenerate this report with:", "", "```", command, "```", "")
+    if len(dss) > 1:
+        w.add("Runs: " + ", ".join(f"**{l}** (`{s}`)" for l, s in zip(labels, shown)), "")
+    verdicts = []
+    for k, (ds, label, src) in enumerate(zip(dss, labels, shown)):
+        pre = f"run{k + 1}_" if len(dss) > 1 else ""
+        shear = is_shear(ds)
+        w.add(f"## {'Run ' + str(k + 1) + ': ' if len(dss) > 1 else ''}{ds.attrs.get('title', label)}", "",
+              _meta_table(ds, src), "")
+        # -------- closure
+        phases = [None] + (["shear"] if shear and "shear" in phase_names(ds) else [])
+        for ph in phases:
+            b = energy.balance(ds, ph, tolerance=tolerance)
+            verdicts.append((label, b.phase, b.passed))
+            w.add(f"### Energy closure ({b.phase})", "",
+                  f"Terms found by their `energy_kind` attribute; R = W - dE_state - D recomputed from them "
+                  f"and compared with the stored `closure_residual`. **Verdict: {b.verdict}.**", "",
+                  b.to_markdown(), "")
+        w.add("The paper's rotation energy E_M is not in the table: " + energy.NOT_DERIVABLE["rotation_energy_E_M"] + ".", "")
+        shares = None
+        if ds.sizes.get("frame", 0) and "particle_kinetic_energy" in ds:
+            shares = energy.shares_check(ds)
+            w.add("Per-particle shares against the global terms (largest relative difference over the frames): "
+                  + ", ".join(f"`{n[len('particle_'):]}` {v:.1e}" for n, v in shares.items()), "")
+        # -------- figures: energy
+        w.add("### Energy", "")
+        w.figure(lambda: P.energy_terms_figure(ds), f"{pre}energy_terms.png",
+                 "Each energy term since the start of the run: log overview and one panel per term")
+        if shear and "shear" in phases:
+            w.figure(lambda: P.energy_terms_figure(ds, "shear"), f"{pre}energy_terms_shear.png",
+                     "Each energy term since the start of shearing (paper Fig. 8 / 13)")
+        last = phases[-1]
+        w.figure(lambda: P.work_energy_balance_figure(ds, last), f"{pre}work_energy_balance.png",
+                 "Work-energy balance and residual (paper Fig. 7)")
+        w.figure(lambda: P.external_work_figure(ds, last), f"{pre}external_work.png",
+                 "Work of the external forces (paper Fig. 15)")
+        # -------- shear
+        resp = None
+        if shear:
+            resp = _shear.shear_response(ds)
+            w.add("### Shear response", "", resp.to_markdown(), "")
+            w.figure(lambda: P.shear_response_figure(ds, [label]), f"{pre}shear_response.png",
+                     "Shear stress and vertical strain against shear strain (paper Fig. 3 / 12)")
+            w.figure(lambda: P.shear_forces_figure(ds), f"{pre}shear_forces.png",
+                     "F_st, F_sb and the normal force (paper Fig. 6)")
+            w.figure(lambda: P.formula5_figure(ds), f"{pre}formula5.png", "The ten Formula-5 terms (paper Fig. 5)")
+        else:
+            w.add("*Not a shear-box run: the shear figures (paper Fig. 3, 5, 6, 12) are skipped.*", "")
+        w.add("### Forces", "")
+        w.figure(lambda: P.wall_forces_figure(ds), f"{pre}wall_forces.png",
+                 "Every wall force on the particles against " + ("the shear displacement" if shear else "time")
+                 + " (paper Fig. 5)")
+        # -------- frames: maps, networks, fabric
+        if ds.sizes.get("frame", 0):
+            if shear:
+                idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
+                       if p == phase_names(ds).index("shear")]
+                kmap = idx[-1] if idx else frame_index(ds, -1)
+                mph = "shear" if idx else None
+            else:
+                kmap, mph = frame_index(ds, frame), None
+            try:
+                em = energy.maps(ds, kmap, phase=mph)
+            except ValueError as exc:
+                em = None
+                w.add(f"*Energy maps not drawn: {exc}*", "")
+            if em is not None:
+                w.add("### Energies among the particles", "",
+                      f"Frame {em.frame} (t = {em.time:.4g} s)"
+                      + (f", dissipation counted from frame {em.baseline_frame} (start of {mph}"
+                         + (f"; that frame is {em.baseline_gap:.3g} s after the phase starts, the "
+                            "dataset has no frame at its start" if em.baseline_gap > 0 else "") + ")" if mph else "")
+                      + ".", "",
+                      _df_markdown(em.summary()), "")
+                if em.band is not None:
+                    bd = em.band
+                    w.add(f"Dissipation band: z = {bd.z_low * 1e3:.3f} to {bd.z_high * 1e3:.3f} mm "
+                          f"(thickness {bd.thickness * 1e3:.3f} mm) holds {bd.fraction:.0%} of the dissipation, "
+                          f"{bd.concentration:.2f} times the uniform density"
+                          + (f"; shear plane at {float(ds.attrs['shear_plane_height']) * 1e3:.3f} mm"
+                             if "shear_plane_height" in ds.attrs else "") + ".", "")
+                w.figure(lambda: P.energy_maps_figure(em), f"{pre}energy_maps.png",
+                         "Energies among the particles in the x-z plane (paper Fig. 9 / 14)")
+                w.figure(lambda: P.energy_distribution_figure(em), f"{pre}energy_distribution.png",
+                         "Distribution of the per-particle energies")
+            if "contact_i" in ds:
+                ks = _shear_frames(ds, resp) if shear else None
+                w.figure(lambda: P.force_network_figure(ds, frames=ks), f"{pre}force_network.png",
+                         "Force network, line width proportional to the normal force (paper Fig. 10 / 16)")
+                w.figure(lambda: P.fabric_figure(ds, frames=[ks[0], ks[-1]] if ks else None), f"{pre}fabric.png",
+                         "Contact-normal orientation in the x-z plane")
+    # -------- overlays
+    if len(dss) > 1:
+        w.add("## Overlays", "", "One figure per quantity, one curve per run.", "")
+        all_shear = all(is_shear(d) for d in dss)
+        ph = "shear" if all(is_shear(d) and "shear" in phase_names(d) for d in dss) else None
+        common = [t for t in energy.term_names(dss[0]) if all(t in energy.term_names(d) for d in dss[1:])]
+        if overlays is None:
+            overlays = (["tau", "epsilon_v", "stress_ratio"] if all_shear else []) + common + [
+                "dissipation", "work", "closure"]
+        for q in overlays:
+            if q in P._OVERLAY_UNITS:
+                if all_shear:
+                    w.figure(lambda q=q: P.overlay_figure(dss, q, labels), f"overlay_{q}.png", f"{q} against γ, all runs")
+            elif q == "closure":
+                w.figure(lambda: P.overlay_figure(dss, "closure_residual_relative", labels), "overlay_closure.png",
+                         "relative closure residual, all runs")
+            else:
+                w.figure(lambda q=q: P.overlay_figure(dss, q, labels, phase=ph), f"overlay_{q}.png",
+                         f"{q} since the start{' of shearing' if ph else ''}, all runs")
+    w.add("## Summary", "", "| run | balance | verdict |", "|---|---|---|")
+    w.add(*[f"| {l} | {p} | {'pass' if ok else 'FAIL'} |" for l, p, ok in verdicts])
+    w.add("")
+    path = os.path.join(outdir, REPORT_NAME)
+    with open(path, "w") as fh:
+        fh.write("\n".join(w.lines))
+    return path

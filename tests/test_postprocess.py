@@ -1,0 +1,243 @@
+"""postprocess/: shear response, force networks, fabric, figures, VTK export, reports, CLI."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+import energy
+import postprocess
+from postprocess import plots as P
+from postprocess.vtk import read_vtp
+from synthetic_runs import (DILATANCY, GAMMA_PEAK, SIGMA_N, TAU_PEAK, TAU_RES, U_MAX, shear_dataset)
+from test_energy import short_pour
+
+
+@pytest.fixture(scope="module")
+def shear():
+    return shear_dataset()
+
+
+@pytest.fixture(scope="module")
+def shear_file(tmp_path_factory, shear):
+    path = tmp_path_factory.getbasetemp() / "synthetic_shear.nc"
+    if not path.exists():
+        shear.to_netcdf(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def pour(tmp_path_factory):
+    return short_pour(tmp_path_factory)
+
+
+# ---------------------------------------------------------------- shear response
+def test_shear_response_recovers_the_known_curve(shear):
+    r = postprocess.shear_response(shear)
+    v = r.values
+    n_shear = int((shear["phase"].values == 2).sum())
+    assert v["samples"] == n_shear == r.curve.sizes["time"]
+    dgamma = U_MAX / shear.attrs["sample_height_H0"] / (n_shear - 1)
+    assert abs(v["gamma_at_peak"] - GAMMA_PEAK) <= dgamma
+    assert v["tau_peak"] == pytest.approx(TAU_PEAK, rel=dgamma / GAMMA_PEAK)
+    assert v["tau_residual"] == pytest.approx(TAU_RES, rel=0.02)
+    assert v["stress_ratio_peak"] == pytest.approx(v["tau_peak"] / SIGMA_N, rel=1e-12)
+    assert v["friction_angle_peak"] == pytest.approx(math.degrees(math.atan(v["tau_peak"] / SIGMA_N)))
+    assert v["dilation_angle_max"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=1e-9)
+    assert v["dilation_angle_at_peak"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=1e-9)
+    assert v["formula5_imbalance"] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.isfinite(r.curve["tau"].values))
+    assert "tau_peak" in r.to_markdown()
+
+
+def test_shear_response_derives_tau_from_the_force_and_area(shear):
+    reduced = shear.drop_vars(["shear_stress", "stress_ratio", "shear_strain"])
+    r = postprocess.shear_response(reduced)
+    full = postprocess.shear_response(shear)
+    assert np.allclose(r.curve["tau"].values, full.curve["tau"].values, rtol=1e-12)
+    assert np.allclose(r.curve["gamma"].values, full.curve["gamma"].values, rtol=1e-12)
+    assert np.allclose(r.curve["stress_ratio"].values, full.curve["stress_ratio"].values, rtol=1e-12)
+
+
+def test_shear_response_rejects_a_non_shear_run(pour):
+    with pytest.raises(ValueError, match="not a shear-box dataset"):
+        postprocess.shear_response(pour)
+
+
+def test_formula5_sums_and_wall_forces(shear):
+    f5 = postprocess.formula5_terms(shear)
+    ph = shear["phase"].values == 2
+    assert np.allclose(f5["F_st"].values[ph], shear["shear_force_upper"].values[ph], rtol=1e-12)
+    assert np.allclose(f5["F_sb"].values[ph], shear["shear_force_lower"].values[ph], rtol=1e-12)
+    fw = postprocess.formula5_from_walls(shear)
+    assert np.allclose(fw["F_st"][ph], shear["shear_force_upper"].values[ph], rtol=1e-12)
+    assert np.allclose(fw["F_sb"][ph], shear["shear_force_lower"].values[ph], rtol=1e-12)
+    wf = postprocess.wall_forces(shear)
+    assert np.allclose(wf["total"].values, -shear["wall_force"].values)
+
+
+# ---------------------------------------------------------------- forces
+def test_force_network_segments(shear):
+    k = -1
+    c = energy.frame_contacts(shear, shear.sizes["frame"] - 1)
+    net = postprocess.force_network(shear, k)
+    assert net.sizes["segment"] == c.sizes["contact"]
+    npart = shear.attrs["n_particle"]
+    wall = c["contact_j"].values >= npart
+    assert np.array_equal(net["is_wall"].values, wall)
+    pos = shear["position"].isel(frame=k).values
+    i, j = c["contact_i"].values, c["contact_j"].values
+    assert np.allclose(net["a0"].values, pos[i, 0]) and np.allclose(net["b0"].values, pos[i, 2])
+    assert np.allclose(net["a1"].values[~wall], pos[j[~wall], 0])
+    assert np.allclose(net["b1"].values[wall], c["contact_point"].values[wall, 2])
+    assert np.allclose(net["force_normal"].values, np.linalg.norm(c["contact_force_normal"].values, axis=1))
+    assert postprocess.force_network(shear, k, include_walls=False).sizes["segment"] == int((~wall).sum())
+    w = postprocess.line_widths(net["force_normal"].values, max_width=4.0)
+    fn = net["force_normal"].values
+    assert w.max() == pytest.approx(4.0) and np.allclose(w[fn > 0.02 * fn.max()], 4.0 * fn[fn > 0.02 * fn.max()] / fn.max())
+
+
+def test_fabric_of_the_lattice(shear):
+    fb = postprocess.fabric(shear, 0, bins=36)
+    # simple cubic lattice of a x b x c spheres: a-1 neighbours per row along x, etc.
+    pos = shear["position"].isel(frame=0).values
+    a, b, c = (np.unique(np.round(pos[:, d], 9)).size for d in range(3))
+    nx, ny, nz = (a - 1) * b * c, a * (b - 1) * c, a * b * (c - 1)
+    assert fb.n_contacts == nx + ny + nz
+    assert fb.counts.sum() == 2 * (nx + nz)                    # y normals have no x-z angle
+    assert np.array_equal(fb.counts[:18], fb.counts[18:])       # centrally symmetric
+    assert fb.anisotropy == pytest.approx((nx - nz) / (nx + nz))
+    assert fb.principal_angle == pytest.approx(0.0, abs=1e-12) or fb.principal_angle == pytest.approx(np.pi)
+    assert np.trace(fb.tensor) == pytest.approx(1.0)
+    assert fb.tensor[0, 0] == pytest.approx(nx / fb.n_contacts)
+
+
+# ---------------------------------------------------------------- figures
+def _check_figure(fig, path):
+    bad = P.text_overlaps(fig)
+    assert bad == [], f"overlapping texts in {path.name}: {bad}"
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        if hasattr(ax, "_colorbar"):
+            assert "[" in ax.get_ylabel() + ax.get_xlabel(), f"colorbar without units in {path.name}"
+        elif ax.name == "polar":
+            assert "[" in ax.get_xlabel(), f"polar axes without units in {path.name}"
+        else:
+            assert "[" in ax.get_xlabel() and "[" in ax.get_ylabel(), \
+                f"axis without units in {path.name}: {ax.get_title()!r}"
+    P.save(fig, str(path), dpi=60)
+    assert path.stat().st_size > 5000
+
+
+def test_every_figure_is_labelled_and_free_of_overlaps(shear, tmp_path):
+    m = energy.maps(shear, frame=-1, phase="shear")
+    figs = {
+        "shear_response": lambda: P.shear_response_figure([shear, shear], ["a", "b"]),
+        "wall_forces": lambda: P.wall_forces_figure(shear),
+        "formula5": lambda: P.formula5_figure(shear),
+        "shear_forces": lambda: P.shear_forces_figure(shear),
+        "balance": lambda: P.work_energy_balance_figure(shear, "shear"),
+        "terms": lambda: P.energy_terms_figure(shear, "shear"),
+        "external_work": lambda: P.external_work_figure(shear, "shear"),
+        "maps": lambda: P.energy_maps_figure(m),
+        "distribution": lambda: P.energy_distribution_figure(m),
+        "network": lambda: P.force_network_figure(shear, displacements=[0.0, U_MAX]),
+        "fabric": lambda: P.fabric_figure(shear),
+        "overlay_tau": lambda: P.overlay_figure([shear, shear], "tau", ["a", "b"]),
+        "overlay_term": lambda: P.overlay_figure([shear, shear], "dissipated_sliding_friction", ["a", "b"], phase="shear"),
+    }
+    for name, build in figs.items():
+        fig = build()
+        _check_figure(fig, tmp_path / f"{name}.png")
+    # one curve per run in an overlay
+    fig = P.overlay_figure([shear, shear, shear], "epsilon_v", ["a", "b", "c"])
+    assert len(fig.axes[0].get_lines()) == 3
+
+
+def test_text_overlaps_detects_an_overlap():
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(3, 2))
+    ax = fig.add_subplot()
+    ax.set_title("a title that is long enough")
+    ax.text(0.5, 1.02, "a title that is long enough", transform=ax.transAxes, ha="center")
+    assert P.text_overlaps(fig)
+
+
+# ---------------------------------------------------------------- VTK
+@pytest.mark.parametrize("encoding", ["raw", "ascii"])
+def test_vtk_export_round_trip(shear, tmp_path, encoding):
+    out = postprocess.export_vtk(shear, tmp_path, frames=[0, -1], encoding=encoding)
+    assert len(out["particles"]) == 2 and os.path.exists(out["pvd"])
+    k = shear.sizes["frame"] - 1
+    p = read_vtp(out["particles"][1])
+    assert np.allclose(p["Points/Points"], shear["position"].isel(frame=k).values)
+    assert np.allclose(p["PointData/radius"], shear["radius"].values)
+    total = sum(shear[f].isel(frame=k).values for f in shear.data_vars if f.startswith("particle_dissipated_"))
+    assert np.allclose(p["PointData/dissipated_total"], total)
+    assert np.allclose(p["PointData/kinetic_energy"], shear["particle_kinetic_energy"].isel(frame=k).values)
+    assert p["piece"]["NumberOfVerts"] == shear.sizes["particle"]
+    c = read_vtp(out["contacts"][1])
+    fc = energy.frame_contacts(shear, k)
+    assert c["piece"]["NumberOfLines"] == fc.sizes["contact"]
+    assert np.allclose(c["CellData/force_normal"], fc["contact_force_normal"].values)
+    assert np.array_equal(c["Lines/offsets"], 2 * np.arange(1, fc.sizes["contact"] + 1))
+    w = read_vtp(out["walls"][1])
+    assert w["piece"]["NumberOfPolys"] == shear.sizes["wall"]
+    assert w["Points/Points"].shape == (4 * shear.sizes["wall"], 3)
+    with open(out["pvd"]) as fh:
+        pvd = fh.read()
+    for f in out["particles"] + out["contacts"] + out["walls"]:
+        assert os.path.basename(f) in pvd
+    assert f'timestep="{float(shear["frame_time"].values[k]):.17g}"' in pvd
+
+
+# ---------------------------------------------------------------- reports and CLI
+def _check_report(outdir, must):
+    md = (outdir / "README.md").read_text()
+    for s in must:
+        assert s in md, f"{s!r} missing from the report"
+    assert "not drawn" not in md
+    pngs = sorted(outdir.glob("*.png"))
+    for p in pngs:
+        assert p.stat().st_size > 5000, p
+        assert f"({p.name})" in md
+    return md, [p.name for p in pngs]
+
+
+def test_report_of_a_real_non_shear_run(pour, tmp_path):
+    from grainlab.cli import main
+
+    out = tmp_path / "rep"
+    assert main(["report", str(pour), "-o", str(out), "--dpi", "50"]) == 0
+    ds = energy.open_dataset(pour)
+    md, pngs = _check_report(out, [f"grainlab report {pour} -o {out} --dpi 50", ds.attrs["title"],
+                                   ds.attrs["contact_model"], "time step dt", "Courant number C",
+                                   "Energy closure (whole run)", "Not a shear-box run"])
+    assert md.splitlines()[5] == f"grainlab report {pour} -o {out} --dpi 50"
+    assert {"energy_terms.png", "work_energy_balance.png", "energy_maps.png", "force_network.png"} <= set(pngs)
+    assert "shear_response.png" not in pngs
+
+
+def test_report_of_shear_runs_with_overlays(shear_file, tmp_path):
+    out = tmp_path / "rep"
+    path = postprocess.make_report([shear_file, shear_file], out, command="grainlab report x.nc y.nc -o rep",
+                                   dpi=50, labels=["mu=0.1", "mu=0.9"],
+                                   overlays=["tau", "epsilon_v", "stress_ratio", "dissipated_sliding_friction",
+                                             "dissipation", "work", "closure"])
+    assert path == str(out / "README.md")
+    md, pngs = _check_report(out, ["grainlab report x.nc y.nc -o rep", "Energy closure (shear)", "Shear response",
+                                   "Dissipation band", "## Overlays"])
+    for name in ("shear_response", "shear_forces", "formula5", "energy_terms_shear", "energy_maps", "fabric"):
+        assert f"run1_{name}.png" in pngs and f"run2_{name}.png" in pngs
+    for q in ("tau", "epsilon_v", "stress_ratio", "dissipated_sliding_friction", "dissipation", "work", "closure"):
+        assert f"overlay_{q}.png" in pngs
+
+
+def test_vtk_command(shear_file, tmp_path):
+    from grainlab.cli import main
+
+    assert main(["vtk", str(shear_file), "-o", str(tmp_path), "--frames", "-1"]) == 0
+    assert (tmp_path / "run.pvd").exists() and len(list(tmp_path.glob("particles_*.vtp"))) == 1
+    assert main(["vtk", str(tmp_path / "missing.nc"), "-o", str(tmp_path)]) == 2
