@@ -10,10 +10,10 @@ Conventions (SI units, float64):
 
 * Time step dt = C * T_R with T_R the Rayleigh time of the sphere (``dem_core.integrate``).
   The suite runs at ``DEFAULT_COURANT`` unless told otherwise. The choice is set by the
-  tightest case: the oblique impact at 5 degrees (Test 4), whose rebound spin converges only
-  to first order in dt (the incremental Mindlin spring is advanced with the stiffness at the
-  end of the step, see ``oblique_convergence``); at C = 0.01 it is within 1.6 % of the oracle.
-  The Hertz quantities of Tests 1-2 are within 0.05 % already at C = 0.1.
+  tightest case: the oblique impact at 5 degrees (Test 4), where the contact sticks first, so
+  the rebound spin integrates the Mindlin spring (second order in dt, see
+  ``oblique_convergence``); at C = 0.05 it is within 0.3 % of the oracle, at C = 0.1 within
+  1.5 %. The Hertz quantities of Tests 1-2 are within 0.05 % already at C = 0.1.
 * Measurements are taken from the solver's own state: positions and velocities
   (``Simulation.state_by_id``), contact forces (``Simulation.contacts``) and the ledger
   (``Simulation.energies``), one step at a time where a time history is needed.
@@ -36,7 +36,7 @@ from .materials import (HertzImpact, Material, effective_modulus, effective_shea
                         hertz_impact, hertz_stiffness, sphere_mass)
 from .scenes import impacts as scenes
 
-DEFAULT_COURANT = 0.01
+DEFAULT_COURANT = 0.05
 ENERGY_COURANTS = (0.2, 0.1)     # the energy case measures the integrator at production steps
 
 # tolerances (mirrored in tests/tolerances.py)
@@ -783,8 +783,7 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
           file=out)
     print(f"note (not a check): T4 5 deg rebound spin vs oracle, error {conv['errors'][0]:.3g} at "
           f"C={2.0 * C:g} and {conv['errors'][1]:.3g} at C={C:g}: observed order "
-          f"{conv['order']:.2f} in dt (the incremental Mindlin spring uses the end-of-step "
-          f"stiffness; a second-order scheme would give 2)", file=out)
+          f"{conv['order']:.2f} in dt (second order expected)", file=out)
     if n_fail:
         print(f"verification FAILED: {n_fail} check(s) out of tolerance", file=out)
     return n_fail == 0

@@ -184,9 +184,23 @@ def _make_interaction(tangential: str, damping: bool):
             if MINDLIN:
                 ox, oy, oz = rotate_rescale_tangent(sx, sy, sz, nx, ny, nz)
                 ds_n = dsx * nx + dsy * ny + dsz * nz
+                # dF = -Kt v_t dt by the midpoint rule: v_t(n+1/2) dt is the displacement of the
+                # step, so Kt is taken at the overlap of t(n+1/2) (d delta/dt = -v_n); the
+                # end-of-step stiffness would make the spring first order in dt
+                # On the step where the contact began, only the part of the step after first
+                # touch (from the linear overlap crossing) loads the spring.
+                overlap_prev = overlap + ds_n
+                frac = 1.0
+                overlap_mid = overlap + 0.5 * ds_n
+                if overlap_prev < 0.0:
+                    frac = overlap / (overlap - overlap_prev)
+                    overlap_mid = 0.5 * overlap
+                dux = frac * (dsx - ds_n * nx)
+                duy = frac * (dsy - ds_n * ny)
+                duz = frac * (dsz - ds_n * nz)
                 nsx, nsy, nsz, slip_work, sliding = mindlin_update(
-                    ox, oy, oz, mindlin_stiffness(sqrt_ro, g_eff),
-                    dsx - ds_n * nx, dsy - ds_n * ny, dsz - ds_n * nz, cap)
+                    ox, oy, oz, mindlin_stiffness(math.sqrt(r_eff * overlap_mid), g_eff),
+                    dux, duy, duz, cap)
                 fdx = -ct * vtpx
                 fdy = -ct * vtpy
                 fdz = -ct * vtpz

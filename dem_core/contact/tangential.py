@@ -37,7 +37,7 @@ def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     mag = math.sqrt(tx * tx + ty * ty + tz * tz)
     if mag > cap:
         scale = cap / mag
-        slip_work = cap * (mag - cap) / kt
+        slip_work = cap * (mag - cap) / kt if kt > 0.0 else 0.0
         return tx * scale, ty * scale, tz * scale, slip_work, True
     return tx, ty, tz, 0.0, False
 
