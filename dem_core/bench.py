@@ -48,7 +48,6 @@ import math
 import os
 import platform
 import re
-import shlex
 import subprocess
 import sys
 import tempfile
@@ -91,6 +90,12 @@ class Protocol:
     rebuild_repeats: int = 5   # timed Simulation._rebuild() calls
     output: bool = True        # time RunWriter.sample / frame (1-thread, ledger-on simulation)
     sample_repeats: int = 64
+    # quiet windows: a round (every configuration once) during which other processes kept more
+    # than ``max_other_load`` CPUs busy is discarded and run again after waiting for a quiet
+    # machine, up to ``max_retries`` times per round and ``max_wait_total`` s of waiting per state
+    max_other_load: float = 0.3
+    max_retries: int = 2
+    max_wait_total: float = 180.0
 
 
 @dataclass
@@ -311,6 +316,70 @@ def _usage() -> tuple:
         return time.process_time(), 0
 
 
+def _machine_busy():
+    """(busy CPU seconds of the whole machine so far, wall clock) from /proc/stat, or None."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = f[3] + (f[4] if len(f) > 4 else 0)
+    return (sum(f[:8]) - idle) / os.sysconf("SC_CLK_TCK"), time.perf_counter()
+
+
+def other_load(start, ours_start) -> float | None:
+    """CPUs kept busy by other processes since ``start`` (machine busy minus this process)."""
+    end = _machine_busy()
+    if start is None or end is None:
+        return None
+    ours = _usage()[0] - ours_start
+    return max(0.0, (end[0] - start[0] - ours) / (end[1] - start[1]))
+
+
+def wait_quiet(max_wait: float, log, threshold: float = 0.15) -> dict:
+    """Wait up to ``max_wait`` s until other processes use less than ``threshold`` CPUs."""
+    t0 = time.perf_counter()
+    busy = None
+    while True:
+        a, u = _machine_busy(), _usage()[0]
+        time.sleep(2.0)
+        busy = other_load(a, u)
+        waited = time.perf_counter() - t0
+        if busy is None or busy < threshold or waited >= max_wait:
+            break
+        log(f"  waiting for a quiet machine: other processes use {busy:.2f} CPUs ({waited:.0f} s)")
+    return {"waited_seconds": time.perf_counter() - t0, "other_load_cpus": busy}
+
+
+class _QuietGate:
+    """Decides whether a measured round was disturbed by other processes and must be redone."""
+
+    def __init__(self, protocol: Protocol, log):
+        self.p = protocol
+        self.log = log
+        self.tries = 0
+        self.discarded = 0
+        self.kept_disturbed = 0
+        self.waited = 0.0
+
+    def retry(self, busy, what: str, detail: str = "") -> bool:
+        if busy is None or busy <= self.p.max_other_load:
+            self.tries = 0
+            return False
+        if self.tries >= self.p.max_retries or self.waited >= self.p.max_wait_total:
+            self.log(f"  {what}: other processes used {busy:.2f} CPUs; kept (retries exhausted)")
+            self.kept_disturbed += 1
+            self.tries = 0
+            return False
+        self.tries += 1
+        self.discarded += 1
+        self.log(f"  {what}: discarded ({detail}; other processes used {busy:.2f} CPUs), "
+                 "waiting for a quiet machine")
+        left = max(0.0, self.p.max_wait_total - self.waited)
+        self.waited += wait_quiet(min(60.0, left), self.log)["waited_seconds"]
+        return True
+
+
 def _loadavg():
     return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
 
@@ -369,7 +438,12 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
     runs = {k: {"seconds": [], "contact_steps": [], "rebuilds": 0, "cpu_over_wall": [],
                 "preemptions_per_second": [], "main_thread_cpu_seconds": []} for k in keys}
     load_start = _loadavg()
-    for r in range(protocol.repeats):
+    busy0, ours0 = _machine_busy(), _usage()[0]
+    gate = _QuietGate(protocol, log)
+    r = 0
+    while r < protocol.repeats:
+        one = {}
+        b0, o0 = _machine_busy(), _usage()[0]
         for k in rotated(r):
             sim = sims[k]
             _set_threads(sim)
@@ -379,31 +453,48 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
             t0 = time.perf_counter()
             sim.advance(protocol.steps)
             dt = time.perf_counter() - t0
-            runs[k]["main_thread_cpu_seconds"].append(time.thread_time() - c0)
+            cpu_main = time.thread_time() - c0
             u1 = _usage()
             e = sim.energies()
+            one[k] = (dt, cpu_main, (u1[0] - u0[0]) / dt, (u1[1] - u0[1]) / dt,
+                      (e["contacts"] + e["wall_contacts"]) * protocol.steps / dt, sim.rebuilds - rb)
+        rates = ", ".join(f"{k} {n * protocol.steps / one[k][0] / 1e6:.2f} M" for k in keys)
+        if gate.retry(other_load(b0, o0), f"{state['name']} repeat {r + 1}", rates):
+            continue
+        for k in keys:
+            dt, cpu_main, cw, pre, cs, nrb = one[k]
             runs[k]["seconds"].append(dt)
-            runs[k]["cpu_over_wall"].append((u1[0] - u0[0]) / dt)
-            runs[k]["preemptions_per_second"].append((u1[1] - u0[1]) / dt)
-            runs[k]["contact_steps"].append((e["contacts"] + e["wall_contacts"]) * protocol.steps / dt)
-            runs[k]["rebuilds"] += sim.rebuilds - rb
-        log(f"  {state['name']} repeat {r + 1}/{protocol.repeats}: " + ", ".join(
-            f"{k} {n * protocol.steps / runs[k]['seconds'][-1] / 1e6:.2f} M" for k in keys))
+            runs[k]["main_thread_cpu_seconds"].append(cpu_main)
+            runs[k]["cpu_over_wall"].append(cw)
+            runs[k]["preemptions_per_second"].append(pre)
+            runs[k]["contact_steps"].append(cs)
+            runs[k]["rebuilds"] += nrb
+        log(f"  {state['name']} repeat {r + 1}/{protocol.repeats}: {rates}")
+        r += 1
     end_counts = {k: _contact_counts(sims[k]) for k in keys}
+    others = other_load(busy0, ours0)
     # ---------------------------------------------------------------- split
     split = {k: {"advance_step_seconds": [], "passes": {p: [] for p in PASSES}} for k in keys}
     split_error = None
     try:
-        for b in range(protocol.split_blocks):
+        b = 0
+        while b < protocol.split_blocks:
+            one = {}
+            b0, o0 = _machine_busy(), _usage()[0]
             for k in rotated(b):
                 sim = sims[k]
                 _set_threads(sim)
                 t0 = time.perf_counter()
                 sim.advance(protocol.split_steps)
-                split[k]["advance_step_seconds"].append((time.perf_counter() - t0) / protocol.split_steps)
-                res = _time_passes(sim, protocol.split_steps)
+                one[k] = ((time.perf_counter() - t0) / protocol.split_steps,
+                          _time_passes(sim, protocol.split_steps))
+            if gate.retry(other_load(b0, o0), f"{state['name']} split block {b + 1}"):
+                continue
+            for k in keys:
+                split[k]["advance_step_seconds"].append(one[k][0])
                 for p in PASSES:
-                    split[k]["passes"][p] += res[p]
+                    split[k]["passes"][p] += one[k][1][p]
+            b += 1
     except Exception as exc:  # noqa: BLE001 - the solver's internals changed: say so, keep the rest
         split_error = f"{type(exc).__name__}: {exc}"
         log(f"  split failed: {split_error}")
@@ -428,6 +519,8 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
     # ---------------------------------------------------------------- summary per config
     result = {"name": state["name"], "source": state["source"], "particles": n,
               "load_average_start": load_start, "load_average_end": _loadavg(),
+              "other_load_cpus": others, "discarded_rounds": gate.discarded,
+              "quiet_wait_seconds": gate.waited, "kept_disturbed_rounds": gate.kept_disturbed,
               "box": list(state["box"]), "tiles": list(state["tiles"]),
               "seam_overlaps": state.get("seam_overlaps", 0), "split_error": split_error,
               "output": output, "configs": {}}
@@ -616,16 +709,26 @@ def _run_worker(job: dict, env_extra: dict, log) -> tuple:
             json.dump(job, fh)
         env = dict(os.environ)
         env.update(env_extra)
+        import resource
+
+        b0 = _machine_busy()
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         cmd = ([sys.executable, "-c", _PROBE_SNIPPET, jp, op] if job["kind"] == "probe"
                else [sys.executable, "-m", "dem_core.bench", "worker", jp, op])
         proc = subprocess.run(cmd, env=env,
                               cwd=repo_root(), stdout=sys.stderr, stderr=sys.stderr)
         wall = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        b1 = _machine_busy()
         if proc.returncode != 0:
             raise RuntimeError(f"benchmark worker failed (exit {proc.returncode}) on job {job}")
         with open(op) as fh:
-            return json.load(fh), wall
+            res = json.load(fh)
+        if b0 and b1:
+            child = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
+            res["other_load_cpus_whole_process"] = max(0.0, (b1[0] - b0[0] - child) / wall)
+        return res, wall
 
 
 @dataclass
@@ -641,6 +744,8 @@ class BenchOptions:
     large_ledger: list | None = None         # ledger modes for those states (default: ledger)
     out_dir: str | None = None
     in_process: bool = False              # run states in this process (tests)
+    wait_quiet: float = 0.0               # wait up to this long [s] for a quiet machine per state
+    threading_layer: str | None = None    # NUMBA_THREADING_LAYER of the workers (None: Numba's choice)
     command: str = "grainlab bench"
 
 
@@ -662,6 +767,8 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
         tile_src = cand[0] if cand else (os.path.join(ref, TILE_SOURCE) if ref else states[-1])
     max_threads = max(opts.threads)
     env = {"NUMBA_NUM_THREADS": str(max(max_threads, int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0)))}
+    if opts.threading_layer:
+        env["NUMBA_THREADING_LAYER"] = opts.threading_layer
     jobs = []
     for s in states:
         jobs.append({"state": s, "tiles": None})
@@ -682,6 +789,7 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
                     "configs": [asdict(c) for c in configs], "protocol": asdict(proto)}
         log(f"grainlab bench: {name}{' tiled %dx%d' % tuple(job['tiles']) if job['tiles'] else ''} "
             f"(~{n_est} particles), configs {[c.key for c in configs]}")
+        quiet = wait_quiet(opts.wait_quiet, log) if opts.wait_quiet > 0 else None
         if opts.in_process:
             st = load_state(job["state"])
             if job["tiles"]:
@@ -695,6 +803,7 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
         else:
             res, wall = _run_worker(job_full, env, log)
         res["worker_seconds"] = wall
+        res["wait_quiet"] = quiet
         res["protocol"] = asdict(proto)
         if job.get("target"):
             res["target_particles"] = job["target"]
@@ -702,6 +811,8 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
     probes = []
     if opts.compile_probe and not opts.in_process:
         probe_state = next((s for s in states if os.path.basename(s) == REFERENCE_FILES[0]), states[0])
+        if opts.wait_quiet > 0:
+            wait_quiet(opts.wait_quiet, log)
         for t in opts.threads:
             with tempfile.TemporaryDirectory(prefix="grainlab-bench-cache-") as cache:
                 for label in ("cold", "warm"):
@@ -756,8 +867,13 @@ def _split_table(state: dict, key: str, cadence: dict) -> dict | None:
     contact = p["contact_pass"]
     threads = c["threads"]
     off = cfgs.get(f"t{threads}-off")
-    forces = off["split"]["passes"]["contact_pass"] if off and "split" in off and c["ledger"] != "off" else contact
-    ledger = contact - forces
+    if c["ledger"] == "off":
+        forces, ledger = contact, 0.0
+    elif off and "split" in off:
+        forces = off["split"]["passes"]["contact_pass"]
+        ledger = contact - forces
+    else:                                          # no ledger-off run to subtract
+        forces = ledger = None
     steps_run = max(c["steps_taken"], 1)
     nreb = c["rebuilds_after_construction"]
     per_rebuild = c["rebuild_seconds"]["median"]
@@ -773,7 +889,7 @@ def _split_table(state: dict, key: str, cadence: dict) -> dict | None:
                   + out["frame_seconds"] / cadence["frame_every"])
     return {"step": step, "detection": detection, "detection_is_bound": not nreb,
             "rebuild_interval_steps": interval, "rebuild_seconds": per_rebuild,
-            "forces": forces, "ledger": ledger, "integration": integration,
+            "contact_pass": contact, "forces": forces, "ledger": ledger, "integration": integration,
             "reduction": reduction, "other": other, "output": output}
 
 
@@ -900,9 +1016,15 @@ def render_markdown(out: dict) -> str:
                 f"{c['rebuilds_in_timed_runs']} | {c['cpu_over_wall']['median']:.2f} | "
                 f"{c['preemptions_per_second']['median']:.0f} | "
                 f"{_fmt(c['particle_steps_per_cpu_second']['median'] / 1e6 if c['particle_steps_per_cpu_second'] else None)} |")
-    lines += ["", "Load average (1/5/15 min) at the start and end of each state's timed runs: " + "; ".join(
-        f"{st['name']} {'/'.join(f'{x:.1f}' for x in st['load_average_start'] or [])} -> "
-        f"{'/'.join(f'{x:.1f}' for x in st['load_average_end'] or [])}" for st in out["states"]) + "."]
+    lines += ["", "Other processes during each state's timed runs (CPUs they kept busy: machine busy time "
+              "from /proc/stat minus this benchmark's; a round of timed calls or a split block during which "
+              "they used more than 0.3 CPUs is discarded and rerun after waiting for a quiet machine, up to a "
+              "limit; and the load average at start -> end): " + "; ".join(
+                  f"{st['name']} {_fmt(st.get('other_load_cpus'))} CPUs "
+                  f"({st.get('discarded_rounds', 0)} disturbed rounds discarded and rerun, "
+                  f"{st.get('kept_disturbed_rounds', 0)} kept), "
+                  f"{'/'.join(f'{x:.1f}' for x in st['load_average_start'] or [])} -> "
+                  f"{'/'.join(f'{x:.1f}' for x in st['load_average_end'] or [])}" for st in out["states"]) + "."]
     # ---------------------------------------------------------------- split
     cad = out["output_cadence"]
     lines += ["", "## Time split of one step", "",
@@ -919,13 +1041,14 @@ def render_markdown(out: dict) -> str:
               f"{cad['sample_every']:,} steps and `frame()` every {cad['frame_every']:,} steps "
               "(the `grainlab run` default of 500 samples and 10 frames for a 1e6-step run).",
               "",
-              "| state | threads | ledger | step (advance) | detection | forces | ledger | integration "
-              "| chunk reduction | other | output | rebuild: per call = steps; interval |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| state | threads | ledger | step (advance) | detection | contact pass = forces + ledger "
+              "| forces | ledger | integration | chunk reduction | other | output "
+              "| rebuild: per call = steps; interval |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for st in out["states"]:
         if st.get("split_error"):
             lines.append(f"| {st['name']} | split unavailable: {st['split_error'].splitlines()[0]} "
-                         "| | | | | | | | | | |")
+                         "| | | | | | | | | | | |")
             continue
         for key, c in st["configs"].items():
             row = _split_table(st, key, cad)
@@ -934,12 +1057,15 @@ def render_markdown(out: dict) -> str:
             step = row["step"]
 
             def cell(v, bound=False):
+                if v is None:
+                    return "n/a"
                 return f"{'<= ' if bound else ''}{v * 1e6:.1f} ({v / step * 100:.1f} %)"
             interval = (f"{row['rebuild_interval_steps']:,.0f} steps" if row["rebuild_interval_steps"]
                         else f"> {c['steps_taken']:,} steps")
             lines.append(
                 f"| {st['name']} | {c['threads']} | {c['ledger']} | {step * 1e6:.1f} | "
-                f"{cell(row['detection'], row['detection_is_bound'])} | {cell(row['forces'])} | "
+                f"{cell(row['detection'], row['detection_is_bound'])} | {cell(row['contact_pass'])} | "
+                f"{cell(row['forces'])} | "
                 f"{cell(row['ledger']) if c['ledger'] != 'off' else '-'} | {cell(row['integration'])} | "
                 f"{cell(row['reduction']) if c['threads'] > 1 else '-'} | {cell(row['other'])} | "
                 f"{cell(row['output']) if st.get('output') else 'n/a'} | "
@@ -985,13 +1111,14 @@ def render_markdown(out: dict) -> str:
         lines += ["", "Time to the first step in a fresh process (probe on "
                   f"{os.path.basename(out['states'][0]['source'])}, ledger on), with an empty "
                   "Numba cache (`NUMBA_CACHE_DIR` a new directory) and then with that cache warm:", "",
-                  "| threads | cache | import | construct (compile_seconds) | first advance(1) | time to first step | process wall |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| threads | cache | import | construct (compile_seconds) | first advance(1) | time to first step "
+                  "| process wall | other processes (CPUs) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for p in out["compile_probes"]:
             lines.append(f"| {p['threads']} | {p['cache']} | {p['import_seconds']:.2f} s | "
                          f"{p['construct_seconds']:.1f} s ({p['compile_seconds']:.1f} s) | "
                          f"{p['first_advance_seconds'] * 1e3:.1f} ms | {p['time_to_first_step']:.1f} s | "
-                         f"{p['process_seconds']:.1f} s |")
+                         f"{p['process_seconds']:.1f} s | {_fmt(p.get('other_load_cpus_whole_process'))} |")
     # ---------------------------------------------------------------- method
     proto = out["states"][0]["protocol"]
     tiled = [st for st in out["states"] if st["tiles"] != [1, 1]]
@@ -1006,7 +1133,9 @@ def render_markdown(out: dict) -> str:
               f"{proto['split_blocks']} blocks of `advance({proto['split_steps']})` (timed) + "
               f"{proto['split_steps']} timed calls of each pass; then {proto['rebuild_repeats']} timed `_rebuild()` calls.",
               "* Threads: `Simulation(threads=t)`, with `numba.set_num_threads(t)` before each call; the worker "
-              "sets `NUMBA_NUM_THREADS` to the largest t. Ledger off = `Simulation(ledger=False, "
+              "sets `NUMBA_NUM_THREADS` to the largest t; Numba threading layer: "
+              f"{', '.join(sorted({str(st.get('threading_layer')) for st in out['states'] if st.get('threading_layer')})) or 'n/a'}. "
+              "Ledger off = `Simulation(ledger=False, "
               "particle_energy=False)`; on = the defaults (ledger and per-particle shares); on-nopp = "
               "ledger on, per-particle shares off.",
               "* Large states: the 11,700-particle packing tiled in x and y, copy (kx, ky) shifted by "
@@ -1029,10 +1158,6 @@ def _main(argv=None) -> int:
     print("usage: python -m dem_core.bench worker JOB.json OUT.json (use `grainlab bench`)",
           file=sys.stderr)
     return 2
-
-
-def command_line(argv) -> str:
-    return "grainlab bench" + "".join(" " + shlex.quote(a) for a in argv)
 
 
 if __name__ == "__main__":

@@ -141,25 +141,40 @@ def reduce_chunks(acc_force, acc_torque, acc_roll, rolling):
                 acc_roll[0, i] += acc_roll[c, i]
 
 
+SERVO_INTEGRAL_STEPS = 2000.0
+
+
 @njit(**LEAF)
-def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, wall_elastic_load,
-                     wall_stiffness, wall_target, wall_relax, wall_max_speed, dt):
+def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, wall_force,
+                     wall_elastic_load, wall_bias, wall_stiffness, wall_target, wall_relax,
+                     wall_max_speed, dt):
     """Velocity of each servo wall for the next drift, from the loads at the current step.
 
-    The wall moves along its normal n (into the sample) to bring its elastic compressive load
-    F_c = sum of the elastic normal contact forces along n to the target:
-    v = alpha (F_target - F_c) / (k dt), where k is the summed normal stiffness of its current
-    contacts (PFC's servo with an adaptive gain) and alpha the relaxation per step; the speed is
-    capped at ``wall_max_speed``. The dashpot part of the load is left out of the control
-    variable on purpose: it responds to the wall's own velocity within the same step, and
-    feeding it back makes the servo chatter. A prescribed
-    in-plane velocity (``wall_base_velocity``, e.g. a cap travelling with the upper half of a
-    shear box) is added.
+    Proportional-integral control. The wall moves along its normal n (into the sample) by
+    v = alpha (F_target + b - F_el) / (k dt), where F_el is the elastic compressive load of its
+    contacts, k their summed normal stiffness (PFC's servo with an adaptive gain) and alpha the
+    relaxation per step. The dashpot part of the load is kept out of this fast loop on purpose:
+    it responds to the wall's own velocity within the same step, and feeding it back makes the
+    servo chatter. The slow integral term b (time constant ``SERVO_INTEGRAL_STEPS`` steps)
+    brings the mean *total* load F_(wall->particles) . n, dashpots included, onto the target.
+    The speed is capped at ``wall_max_speed``; a prescribed in-plane velocity
+    (``wall_base_velocity``, e.g. a cap travelling with the upper half of a shear box) is added.
     """
     for w in range(wall_mode.shape[0]):
         if wall_mode[w] != 2:
             continue
-        err = wall_target[w] - wall_elastic_load[w]
+        target = wall_target[w]
+        total = (wall_force[w, 0] * wall_normal[w, 0] + wall_force[w, 1] * wall_normal[w, 1]
+                 + wall_force[w, 2] * wall_normal[w, 2])
+        if wall_stiffness[w] > 0.0:
+            b = wall_bias[w] + (target - total) / SERVO_INTEGRAL_STEPS
+            lim = 0.25 * target
+            if b > lim:
+                b = lim
+            elif b < -lim:
+                b = -lim
+            wall_bias[w] = b
+        err = target + wall_bias[w] - wall_elastic_load[w]
         vmax = wall_max_speed[w]
         if wall_stiffness[w] > 0.0:
             speed = wall_relax[w] * err / (wall_stiffness[w] * dt)

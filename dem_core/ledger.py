@@ -6,22 +6,26 @@ tangential elastic is the stored spring work of the current contacts, since the 
 Mindlin spring has no state function), ``dissipation`` and ``work`` terms are cumulative and
 only ever incremented. Closure:
 
-    W_b = d(E_kt + E_kr + E_p + E_n + E_t) + D_n + D_t + D_f + D_sep + D_r + R
+    W_b = d(E_kt + E_kr + E_p + E_n + E_t) + D_n + D_t + D_f + D_r + X_t + R
 
-``dissipated_contact_separation`` is the tangential spring work a Mindlin contact still holds
-when it separates (bounded by (mu F_n)^2 / Kt, so it vanishes as F_n -> 0; kept apart so that
-nothing is hidden). The paper's rotation energy E_M is a transfer inside the tangential work
-and is not a term of the ledger.
+A third kind, ``model``: ``tangential_spring_residue`` X_t is the tangential spring work a
+Mindlin contact still holds when it separates. The incremental Mindlin spring, whose stiffness
+Kt = 8 G* sqrt(R* delta) changes with the overlap, is not conservative (a spring loaded at a
+small overlap and unloaded at a large one returns less work than it took, and the other way
+round), so this residue has either sign and is no dissipation; it is kept apart so that nothing
+is hidden, and it is small (the spring force is capped by mu F_n, which vanishes at
+separation). The paper's rotation energy E_M is a transfer inside the tangential work and is
+not a term of the ledger.
 """
 STATE = ("kinetic_translational", "kinetic_rotational", "potential_gravity",
          "elastic_normal", "elastic_tangential")
 DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
-               "dissipated_sliding_friction", "dissipated_contact_separation",
-               "dissipated_rolling_friction")
+               "dissipated_sliding_friction", "dissipated_rolling_friction")
+MODEL = ("tangential_spring_residue",)
 WORK = ("work_boundary",)
-TERMS = STATE + DISSIPATION + WORK
+TERMS = STATE + DISSIPATION + MODEL + WORK
 KIND = {**{t: "state" for t in STATE}, **{t: "dissipation" for t in DISSIPATION},
-        **{t: "work" for t in WORK}}
+        **{t: "model" for t in MODEL}, **{t: "work" for t in WORK}}
 
 LONG_NAME = {
     "kinetic_translational": "translational kinetic energy of the particles, sum 1/2 m v^2",
@@ -32,7 +36,8 @@ LONG_NAME = {
     "dissipated_normal_damping": "energy dissipated by normal viscous damping (cumulative)",
     "dissipated_tangential_damping": "energy dissipated by tangential viscous damping (cumulative)",
     "dissipated_sliding_friction": "energy dissipated by Coulomb sliding friction (cumulative)",
-    "dissipated_contact_separation": "tangential spring energy released when contacts separate (cumulative)",
+    "tangential_spring_residue": ("tangential spring work still stored in contacts when they separated "
+                                  "(cumulative, either sign: the incremental Mindlin spring is not conservative)"),
     "dissipated_rolling_friction": "energy dissipated by rolling friction (cumulative)",
     "work_boundary": "work done by all walls on the particles (cumulative)",
 }
@@ -40,14 +45,18 @@ LONG_NAME = {
 # per-particle dissipation columns (solver order) -> term
 PARTICLE_DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
                         "dissipated_sliding_friction", "dissipated_rolling_friction",
-                        "dissipated_contact_separation")
+                        "tangential_spring_residue")
 
 
 def closure(values: dict, initial: dict) -> tuple:
-    """(R, |R| / max(|W_b|, D, E_state(0))) for dicts of term values."""
+    """(R, |R| / max(|W_b|, D, E_state(0))) for dicts of term values.
+
+    R = W_b - dE_state - D - X (X: model terms); the scale uses the dissipation D alone.
+    """
     d_state = sum(values[k] - initial[k] for k in STATE)
     d_diss = sum(values[k] - initial[k] for k in DISSIPATION)
+    d_model = sum(values[k] - initial[k] for k in MODEL)
     work = values["work_boundary"] - initial["work_boundary"]
-    residual = work - d_state - d_diss
+    residual = work - d_state - d_diss - d_model
     e0 = sum(abs(initial[k]) for k in STATE if k != "potential_gravity")
     return residual, abs(residual) / max(abs(work), d_diss, e0, 1e-300)

@@ -167,11 +167,17 @@ class RunWriter:
         self.vars["phase"].setncattr("flag_meanings", " ".join(self.phase_names))
         for name, (dims, units, long_name) in self.extra_time.items():
             self._create(name, ("time",) + tuple(dims), units, long_name, F8)
-        nc.createVariable("wall_name", str, ("wall",))
-        self.vars["wall_name"] = nc.variables["wall_name"]
-        for k, w in enumerate(sim.walls):
-            nc.variables["wall_name"][k] = w.name
-        nc.variables["wall_name"].setncattr("long_name", "wall name")
+        # wall names as a fixed-length character array (CF strings): variable-length strings
+        # trip an HDF5 bug when a file is opened twice in one process (netcdf4-python #1444)
+        width = max([len(w.name) for w in sim.walls] + [1])
+        nc.createDimension("name_strlen", width)
+        v = nc.createVariable("wall_name", "S1", ("wall", "name_strlen"))
+        v.setncattr("long_name", "wall name")
+        v.setncattr("units", "1")
+        v._Encoding = "utf-8"
+        if sim.walls:
+            v[:] = netCDF4.stringtochar(np.array([w.name for w in sim.walls], dtype=f"S{width}"))
+        self.vars["wall_name"] = v
         st = sim.state_by_id()
         self.vars["radius"][:] = st["radius"]
         self.vars["mass"][:] = st["mass"]
@@ -332,3 +338,44 @@ def frame_contacts(ds, k: int):
 
 def attr_list(ds, name):
     return json.loads(ds.attrs.get(name, "[]"))
+
+
+# ---------------------------------------------------------------------- checkpoints
+def write_checkpoint(nc, ck: dict, **attrs):
+    """Store a checkpoint (``solver.checkpoint``) in the group ``checkpoint`` of an open
+    netCDF4 dataset (or a path, opened for appending)."""
+    own = isinstance(nc, (str, os.PathLike))
+    ds = netCDF4.Dataset(os.fspath(nc), "a") if own else nc
+    try:
+        g = ds.createGroup("checkpoint")
+        for name, value in ck.items():
+            if isinstance(value, np.ndarray):
+                dims = []
+                for k, size in enumerate(value.shape):
+                    dname = f"{name}_d{k}"
+                    g.createDimension(dname, size)
+                    dims.append(dname)
+                v = g.createVariable(name, value.dtype.str[1:], tuple(dims), zlib=True, complevel=4)
+                v[...] = value
+            else:
+                g.setncattr(name, value)
+        for k, v in attrs.items():
+            g.setncattr(k, v)
+        ds.sync()
+    finally:
+        if own:
+            ds.close()
+
+
+def read_checkpoint(path) -> dict:
+    """The checkpoint stored in a dataset (raises ``SceneError`` if it has none)."""
+    from .errors import SceneError
+
+    with netCDF4.Dataset(os.fspath(path), "r") as ds:
+        if "checkpoint" not in ds.groups:
+            raise SceneError(f"{path}: the dataset holds no checkpoint (was the run completed past consolidation?)")
+        g = ds.groups["checkpoint"]
+        out = {name: np.array(v[...]) for name, v in g.variables.items()}
+        for k in g.ncattrs():
+            out[k] = g.getncattr(k)
+    return out

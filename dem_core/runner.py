@@ -69,6 +69,12 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                 last_post = now
             k += 1
             if stop is not None and stop(sim):
+                if frames and writer is not None and not record:
+                    # a phase that ends early still ends with a frame (one more recorded step)
+                    sim.advance(1, record=True)
+                    done += 1
+                    writer.sample(phase, extra(sim) if extra is not None else None)
+                    writer.frame(phase)
                 break
     finally:
         bar.close()

@@ -15,6 +15,7 @@ which allocate). Specialisation: ``build_stepper(spec)`` composes the contact pa
 """
 from __future__ import annotations
 
+import json
 import math
 import time as _time
 from functools import lru_cache
@@ -93,6 +94,7 @@ class WallState(NamedTuple):
     stiffness: np.ndarray
     contacts: np.ndarray
     elastic_load: np.ndarray
+    servo_bias: np.ndarray
     work: np.ndarray
     impulse: np.ndarray
 
@@ -136,8 +138,9 @@ def build_stepper(spec: ContactSpec):
         n_wall = W.center.shape[0]
         for s in range(n_steps):
             if not (resume and s == 0):
-                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.elastic_load,
-                                 W.stiffness, W.target, W.relax, W.max_speed, dt)
+                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force,
+                                 W.elastic_load, W.servo_bias, W.stiffness, W.target, W.relax,
+                                 W.max_speed, dt)
                 opening_kick_drift(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
                                    P.force, P.torque, P.roll_torque, P.inv_mass, P.inv_inertia,
                                    gravity, dt, P.ref_position, K.chunk_lo, K.chunk_hi, K.disp)
@@ -419,7 +422,8 @@ class Simulation:
             ref_center=_c([w.center for w in self.walls]).reshape(nw, 3),
             force=np.zeros((nw, 3)), force_normal=np.zeros((nw, 3)),
             force_tangential=np.zeros((nw, 3)), stiffness=np.zeros(nw), contacts=np.zeros(nw),
-            elastic_load=np.zeros(nw), work=np.zeros(nw), impulse=np.zeros((nw, 3)))
+            elastic_load=np.zeros(nw), servo_bias=np.zeros(nw), work=np.zeros(nw),
+            impulse=np.zeros((nw, 3)))
         self.wall_index = {w.name: k for k, w in enumerate(self.walls)}
         self._check_inside()
         hw = self.spec.history_width
@@ -695,7 +699,7 @@ class Simulation:
             "dissipated_normal_damping": float(led[0]),
             "dissipated_tangential_damping": float(led[1]),
             "dissipated_sliding_friction": float(led[2]),
-            "dissipated_contact_separation": float(led[3]),
+            "tangential_spring_residue": float(led[3]),
             "dissipated_rolling_friction": float(K.glob[0]),
             "work_boundary": float(self.W.work.sum()),
         }
@@ -816,3 +820,109 @@ class Simulation:
             return self.wall_index[name]
         except KeyError:
             raise SceneError(f"no wall named {name!r}; walls: {list(self.wall_index)}") from None
+
+
+# ---------------------------------------------------------------------- checkpoints
+def checkpoint(sim) -> dict:
+    """The full state of a run as plain arrays (original ids), enough to continue it.
+
+    Particles (position, velocity v(n), spin), walls (centre, velocity, mode, servo target and
+    load), and the history of every touching contact keyed by (id_i, id_j) with slot names, so
+    it can be restored into a run of the same scene even if the contact model differs (shared
+    slots carry over, the rest start at zero).
+    """
+    P, C, WP, W = sim.P, sim.C, sim.WP, sim.W
+    order = np.argsort(P.pid)
+    n = P.position.shape[0]
+    m = int(C.row_start[-1])
+    rows = np.repeat(np.arange(n), np.diff(C.row_start))
+    live = np.flatnonzero(C.touch[:m] > 0) if C.hist.shape[1] else np.zeros(0, np.int64)
+    mw = int(WP.count[0])
+    wlive = np.flatnonzero(WP.touch[:mw] > 0) if WP.hist.shape[1] else np.zeros(0, np.int64)
+    a, b = P.pid[rows[live]], P.pid[C.pair_j[live]]
+    flip = a > b
+    hist = C.hist[live].copy()
+    sign = sim.spec.history_swap_sign
+    hist[flip] *= sign
+    return {
+        "position": P.position[order].copy(), "velocity": P.velocity[order].copy(),
+        "spin": P.spin[order].copy(), "radius": P.radius[order].copy(),
+        "wall_center": W.center.copy(), "wall_velocity": W.velocity.copy(),
+        "wall_base_velocity": W.base_velocity.copy(), "wall_mode": W.mode.copy(),
+        "wall_target": W.target.copy(), "wall_force": W.force.copy(),
+        "wall_elastic_load": W.elastic_load.copy(), "wall_stiffness": W.stiffness.copy(),
+        "wall_servo_bias": W.servo_bias.copy(),
+        "pair_key": np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1).astype(np.int64).reshape(-1, 2),
+        "pair_history": hist.reshape(live.size, C.hist.shape[1]),
+        "wall_pair_key": np.stack([P.pid[WP.wpair_i[wlive]], WP.wpair_w[wlive]], axis=1).astype(np.int64).reshape(-1, 2),
+        "wall_pair_history": WP.hist[wlive].copy().reshape(wlive.size, WP.hist.shape[1]),
+        "history_slots": json.dumps(list(sim.spec.layout().items())),
+        "time": sim.time, "step": sim.step,
+    }
+
+
+def restore(sim, ck: dict) -> None:
+    """Put a checkpoint's state into ``sim`` (a run of the same particles and walls)."""
+    P, W = sim.P, sim.W
+    n = P.position.shape[0]
+    if ck["position"].shape != (n, 3):
+        raise SceneError(f"checkpoint holds {ck['position'].shape[0]} particles, the scene {n}")
+    order = np.argsort(P.pid)
+    if not np.allclose(P.radius[order], ck["radius"], rtol=1e-12):
+        raise SceneError("checkpoint radii differ from the scene's: it was written for another sample")
+    if ck["wall_center"].shape != W.center.shape:
+        raise SceneError("checkpoint walls differ from the scene's")
+    P.position[order] = ck["position"]
+    P.velocity[order] = ck["velocity"]
+    P.velocity_pred[order] = ck["velocity"]
+    P.spin[order] = ck["spin"]
+    P.spin_pred[order] = ck["spin"]
+    P.roll_torque[...] = 0.0
+    for name in ("center", "velocity", "base_velocity", "mode", "target", "force", "elastic_load",
+                 "stiffness", "servo_bias"):
+        getattr(W, name)[...] = ck[f"wall_{name}"]
+    sim.C = sim.C._replace(touch=np.zeros_like(sim.C.touch))
+    sim.WP = sim.WP._replace(touch=np.zeros_like(sim.WP.touch))
+    sim._rebuild()
+    old_slots = dict((k, tuple(v)) for k, v in json.loads(ck["history_slots"]))
+    new_slots = sim.spec.layout()
+    shared = [(old_slots[k][0], new_slots[k][0], new_slots[k][1]) for k in new_slots
+              if k in old_slots and old_slots[k][1] == new_slots[k][1]]
+    P, C, WP = sim.P, sim.C, sim.WP
+    inv = np.empty(n, np.int64)
+    inv[P.pid] = np.arange(n)
+    if shared and len(ck["pair_key"]):
+        m = int(C.row_start[-1])
+        rows = np.repeat(np.arange(n), np.diff(C.row_start))
+        a, b = P.pid[rows], P.pid[C.pair_j[:m]]
+        key_new = np.minimum(a, b) * n + np.maximum(a, b)
+        key_old = ck["pair_key"][:, 0] * n + ck["pair_key"][:, 1]
+        srt = np.argsort(key_old)
+        pos = np.searchsorted(key_old[srt], key_new)
+        pos = np.minimum(pos, len(key_old) - 1)
+        hit = key_old[srt][pos] == key_new
+        idx = np.flatnonzero(hit)
+        src = srt[pos[idx]]
+        flip = a[idx] > b[idx]
+        sign = sim.spec.history_swap_sign
+        for o0, n0, size in shared:
+            vals = ck["pair_history"][src, o0:o0 + size].copy()
+            vals[flip] *= sign[n0:n0 + size]
+            C.hist[idx, n0:n0 + size] = vals
+        C.touch[idx] = 1
+    if shared and len(ck["wall_pair_key"]):
+        mw = int(WP.count[0])
+        nwall = W.center.shape[0]
+        key_new = P.pid[WP.wpair_i[:mw]] * nwall + WP.wpair_w[:mw]
+        key_old = ck["wall_pair_key"][:, 0] * nwall + ck["wall_pair_key"][:, 1]
+        srt = np.argsort(key_old)
+        pos = np.minimum(np.searchsorted(key_old[srt], key_new), len(key_old) - 1)
+        idx = np.flatnonzero(key_old[srt][pos] == key_new)
+        src = srt[pos[idx]]
+        for o0, n0, size in shared:
+            WP.hist[idx, n0:n0 + size] = ck["wall_pair_history"][src, o0:o0 + size]
+        WP.touch[idx] = 1
+    sim._initial_forces()
+    sim.initial = sim.energies()
+
+

@@ -21,7 +21,7 @@ import numpy as np
 from ._io import open_dataset
 from .terms import label, symbol, term_kinds, terms
 
-_SIGN = {"work": +1.0, "state": -1.0, "dissipation": -1.0}
+_SIGN = {"work": +1.0, "state": -1.0, "dissipation": -1.0, "model": -1.0}
 
 
 @dataclass
@@ -55,7 +55,8 @@ class Balance:
                   f"| work of the boundaries W [J] | {_fmt(s['work'])} |",
                   f"| change of the state energy dE [J] | {_fmt(s['state_change'])} |",
                   f"| total dissipation D [J] | {_fmt(s['dissipation'])} |",
-                  f"| residual R = W - dE - D at the end [J] | {_fmt(s['residual'])} |",
+                  f"| model terms X (spring residue) [J] | {_fmt(s['model'])} |",
+                  f"| residual R = W - dE - D - X at the end [J] | {_fmt(s['residual'])} |",
                   f"| max over time of abs(R) [J] | {_fmt(s['residual_max_abs'])} |",
                   f"| abs(R) / abs(W) at the end | {_fmt(s['residual_relative_work'])} |",
                   f"| abs(R) / D at the end | {_fmt(s['residual_relative_dissipation'])} |",
@@ -189,7 +190,8 @@ def balance(ds, phase=None, tolerance: float = 1e-3) -> Balance:
                                {"units": "1", "long_name": "abs(R) / max(abs(W), D, scale floor)"}),
          "work": tr["work"], "dissipation": tr["dissipation"], "state_change": tr["state_change"]},
         coords={"time": tr["time"]})
-    summary = {"work": W, "state_change": dE, "dissipation": D, "residual": R,
+    summary = {"work": W, "state_change": dE, "dissipation": D, "model": float(tr["model"].values[-1]),
+               "residual": R,
                "residual_max_abs": rmax, "residual_relative_work": _ratio(R, W),
                "residual_relative_dissipation": _ratio(R, D), "residual_relative": rel, "scale": scale,
                "stored_difference": stored_diff, "stored_consistent": consistent,

@@ -1,14 +1,18 @@
 """Every term of the work-energy ledger (physics.md section 7) as a time series.
 
 Terms are found by the ``energy_kind`` attribute of the ``energy_<term>`` variables
-(``state``, ``dissipation`` or ``work``), never from a hard-coded list, so a term a future
+(``state``, ``dissipation``, ``model`` or ``work``), never from a hard-coded list, so a term a future
 solver adds (``elastic_rolling``, ``dissipated_global_damping``...) appears here unchanged.
 The boundary work per wall comes from ``wall_work(time, wall)`` (it sums to the ``work`` terms;
 ``check_wall_work`` says how well).
 
 Closure, as the solver books it:
 
-    W_b = d(E_kt + E_kr + E_p + E_n + E_t) + D_n + D_t + D_f + D_sep + D_r + R
+    W_b = d(E_kt + E_kr + E_p + E_n + E_t) + D_n + D_t + D_f + D_r + X_t + R
+
+``model`` terms (X_t, the tangential spring residue of the non-conservative incremental Mindlin
+spring) enter the closure beside the dissipation but are not dissipation: they may have either
+sign.
 
 The paper's rotation energy E_M = sum T . dphi is *not* in the datasets and cannot be derived
 from them: it is a transfer inside the tangential work (physics.md section 7), and computing it
@@ -22,7 +26,7 @@ import numpy as np
 
 from ._io import open_dataset, phase_names, phase_start, wall_names
 
-KINDS = ("state", "dissipation", "work")
+KINDS = ("state", "dissipation", "model", "work")
 
 #: short symbols for the known terms (a term without one is shown by its name)
 SYMBOL = {
@@ -30,7 +34,7 @@ SYMBOL = {
     "elastic_normal": "E_n", "elastic_tangential": "E_t", "elastic_rolling": "E_r",
     "elastic_cohesion": "E_c",
     "dissipated_normal_damping": "D_n", "dissipated_tangential_damping": "D_t",
-    "dissipated_sliding_friction": "D_f", "dissipated_contact_separation": "D_sep",
+    "dissipated_sliding_friction": "D_f", "tangential_spring_residue": "X_t",
     "dissipated_rolling_friction": "D_r", "dissipated_global_damping": "D_g",
     "work_boundary": "W_b", "work_external": "W_ext",
 }
@@ -133,8 +137,9 @@ def terms(ds, phase=None, *, baseline=True):
     out["state_change"] = ("time", sums["state"], {"units": "J", "long_name": "sum of the state-term changes"})
     out["dissipation"] = ("time", sums["dissipation"], {"units": "J", "long_name": "total dissipation since the start"})
     out["work"] = ("time", sums["work"], {"units": "J", "long_name": "total work of the boundaries since the start"})
-    out["residual"] = ("time", sums["work"] - sums["state"] - sums["dissipation"],
-                       {"units": "J", "long_name": "closure residual R = W - dE_state - D, recomputed from the terms"})
+    out["model"] = ("time", sums["model"], {"units": "J", "long_name": "total of the model terms since the start"})
+    out["residual"] = ("time", sums["work"] - sums["state"] - sums["dissipation"] - sums["model"],
+                       {"units": "J", "long_name": "closure residual R = W - dE_state - D - X, recomputed from the terms"})
     if "phase" in ds:
         out["phase"] = ("time", np.asarray(ds["phase"].values[sl]), {"units": "1"})
     if "shear_displacement" in ds:

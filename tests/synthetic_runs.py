@@ -33,7 +33,7 @@ def energy_dataset(n=201, t_end=0.5, phases=(("settle", 0.2), ("load", 1.0)), co
              "potential_gravity": 5e-2 - 1e-2 * t, "elastic_normal": 3e-4 * (1 - np.exp(-5 * t)) + 1e-5,
              "elastic_tangential": 4e-5 * t}
     diss = {"dissipated_normal_damping": 2e-3 * t, "dissipated_tangential_damping": 5e-4 * t ** 1.5,
-            "dissipated_sliding_friction": 8e-3 * t ** 2, "dissipated_contact_separation": 1e-6 * t,
+            "dissipated_sliding_friction": 8e-3 * t ** 2, "tangential_spring_residue": -1e-6 * t,
             "dissipated_rolling_friction": 6e-4 * t}
     d_state = sum(v - v[0] for v in state.values())
     d_diss = sum(v - v[0] for v in diss.values())
@@ -158,7 +158,7 @@ def shear_dataset(n_dep=60, n_con=40, n_shear=200, frames=(0, 99, 160, 240, 299)
              "elastic_tangential": 1e-7 * (1 + s)}
     d_state = sum(v - v[0] for v in state.values())
     diss = {"dissipated_normal_damping": 1e-6 * t / t[-1] + 0.05 * Wb, "dissipated_tangential_damping": 0.02 * Wb,
-            "dissipated_contact_separation": 1e-4 * Wb, "dissipated_rolling_friction": 0.1 * Wb}
+            "tangential_spring_residue": 1e-4 * Wb, "dissipated_rolling_friction": 0.1 * Wb}
     diss["dissipated_sliding_friction"] = Wb - d_state - sum(diss.values())
     for k, v in {**state, **diss, "work_boundary": Wb}.items():
         ds[f"energy_{k}"] = _var(f"energy_{k}", v)

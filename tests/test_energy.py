@@ -106,12 +106,15 @@ def test_terms_from_a_phase_start_at_zero():
 
 def test_balance_flags_a_decreasing_dissipation():
     ds = energy_dataset()
-    v = ds["energy_dissipated_contact_separation"].values.copy()
+    v = ds["energy_dissipated_rolling_friction"].values.copy()
+    step = v[100] - v[99]
     v[100:] -= 1e-5
-    ds["energy_dissipated_contact_separation"].values[:] = v
+    ds["energy_dissipated_rolling_friction"].values[:] = v
     b = energy.balance(ds)
-    assert "dissipated_contact_separation" in b.summary["decreasing_dissipation"]
-    assert b.summary["decreasing_dissipation"]["dissipated_contact_separation"] == pytest.approx(1e-5, rel=1e-3)
+    assert "dissipated_rolling_friction" in b.summary["decreasing_dissipation"]
+    assert b.summary["decreasing_dissipation"]["dissipated_rolling_friction"] == pytest.approx(1e-5 - step, rel=1e-3)
+    # a model term (the spring residue, either sign) is not flagged
+    assert "tangential_spring_residue" not in b.summary["decreasing_dissipation"]
 
 
 def test_rotation_energy_is_documented_as_not_derivable():
@@ -166,9 +169,9 @@ def test_particle_shares_sum_to_the_global_terms(pour):
     kinds = energy.term_kinds(ds)
     checked = 0
     for name in ds.data_vars:
-        if name.startswith("particle_dissipated_"):
+        if name.startswith("particle_dissipated_") or name == "particle_tangential_spring_residue":
             term = name[len("particle_"):]
-            assert kinds[term] == "dissipation"
+            assert kinds[term] in ("dissipation", "model")
             s = ds[name].sum("particle").values
             g = ds[f"energy_{term}"].values[fk]
             scale = max(np.max(np.abs(g)), 1e-30)

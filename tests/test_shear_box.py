@@ -46,7 +46,7 @@ def test_formula5_terms_add_up_and_halves_agree(run):
     assert np.allclose(upper, shear["shear_force_upper"], rtol=1e-12, atol=1e-12)
     assert np.allclose(lower, shear["shear_force_lower"], rtol=1e-12, atol=1e-12)
     # and each term is the x-force of its wall piece as the dataset stores it per wall
-    names = list(ds["wall_name"].values)
+    names = [str(n) for n in ds["wall_name"].values]
     fx = -shear["wall_force"].isel(xyz=0)   # force of the walls on the particles
     ntl = fx.isel(wall=names.index("upper_left")) + fx.isel(wall=names.index("rim_upper"))
     assert np.allclose(shear["formula5_F_ntl"], ntl, rtol=1e-12, atol=1e-12)
@@ -85,3 +85,26 @@ def test_grading_sampler_matches_mass_grading():
     d = sample_diameters(table, 20000, seed=3)
     got = mass_grading(d, [row[0] for row in table])
     assert np.max(np.abs(got - np.array([row[1] for row in table]))) < 1.0  # percent passing
+
+
+def test_checkpoint_seeds_a_shear_run(run, tmp_path):
+    """The consolidated sample stored in the dataset seeds a run that differs only in shear
+    settings; a run with other preparation settings is refused."""
+    from dem_core import SceneError
+    from dem_core.output import read_checkpoint
+
+    path, summary = run
+    ck = read_checkpoint(path)
+    assert ck["preparation_key"] == xr.open_dataset(path).attrs["preparation_key"]
+    out = str(tmp_path / "seeded.nc")
+    seeded = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.target_displacement=0.0003"]),
+                            out, progress=False, log=lambda *a: None, from_checkpoint=path)
+    assert seeded["sample_height_H0"] == pytest.approx(summary["sample_height_H0"])
+    ds0, ds1 = xr.open_dataset(path), xr.open_dataset(out)
+    # the seeded run starts where the first one started shearing: same particles, same cap
+    k0 = int(np.flatnonzero(ds0["frame_phase"].values == 1)[-1])
+    assert np.allclose(ds1["position"].isel(frame=0), ds0["position"].isel(frame=k0), atol=1e-12)
+    assert seeded["servo_max_deviation"] < 0.02
+    with pytest.raises(SceneError, match="prepared with other settings"):
+        run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.normal_stress=80e3"]),
+                       str(tmp_path / "bad.nc"), progress=False, log=lambda *a: None, from_checkpoint=path)

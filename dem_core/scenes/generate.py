@@ -18,14 +18,16 @@ def lattice_pack(count: int, radius, lower, upper, seed: int = 0, gap: float = 0
     lo = np.asarray(lower, dtype=np.float64)
     hi = np.asarray(upper, dtype=np.float64)
     spacing = 2.0 * r.max() * (1.0 + gap)
-    dims = np.floor((hi - lo - 2.0 * r.max()) / spacing).astype(int) + 1
+    dims = np.floor((hi - lo) / spacing).astype(int)
     if np.any(dims < 1) or int(np.prod(dims)) < count:
         raise SceneError(f"particles: a box {lo.tolist()}..{hi.tolist()} holds at most "
                          f"{int(np.prod(np.maximum(dims, 0)))} spheres of radius {r.max():.3g} m "
                          f"on a lattice, {count} asked")
     ix = np.arange(int(np.prod(dims)))
     grid = np.stack(np.unravel_index(ix, (dims[2], dims[1], dims[0]))[::-1], axis=1)[:count]
-    centers = lo + r.max() + grid * spacing
-    slack = 0.5 * (spacing - 2.0 * r)[:, None]
-    centers = centers + rng.uniform(-1.0, 1.0, (count, 3)) * 0.5 * slack
+    # lattice sites sit half a spacing from the walls; each sphere is jittered by at most a
+    # quarter of its own spare room, so it clears its neighbours and the walls
+    centers = lo + 0.5 * spacing + grid * spacing
+    slack = 0.25 * (spacing - 2.0 * r)[:, None]
+    centers = centers + rng.uniform(-1.0, 1.0, (count, 3)) * slack
     return centers, r

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time as _time
 
 import numpy as np
@@ -286,8 +287,6 @@ class ShearBox:
     def consolidate(self, writer=None, progress=True):
         sim, pr = self.sim, self.protocol
         self.phase = "consolidation"
-        if self.prep_friction is not None:
-            sim.set_friction(self.particle_material, self.particle_material, self.shear_friction)
         P = sim.P
         zmax = float(np.max(P.position[:, 2] + P.radius))
         cap = sim.wall_index["top"]
@@ -350,6 +349,8 @@ class ShearBox:
         self.results.update(shear_speed=v, inertial_number=inertial)
         if inertial > imax * 1.0000001:
             self.log(f"warning: shear speed {v:.3g} m/s gives inertial number {inertial:.2e} > {imax:.0e}")
+        if self.prep_friction is not None:
+            sim.set_friction(self.particle_material, self.particle_material, self.shear_friction)
         self.phase = "shear"
         self.cap0 = self.cap_height()
         self.x0 = float(sim.W.center[sim.wall_index["upper_left"], 0])
@@ -379,6 +380,37 @@ class ShearBox:
     def summarize(self, ds_or_rows=None):
         """Peak and residual values, servo accuracy, closure over the shear phase."""
         return self.results
+
+
+SHEAR_ONLY = {
+    "protocol": ("shear_speed", "target_displacement", "shear_samples", "frames", "max_inertial_number"),
+    "simulation": ("courant", "threads"),
+    "scene": ("title", "description"),
+}
+
+
+def preparation_key(scene) -> str:
+    """A hash of every setting that shapes the prepared (consolidated) sample.
+
+    Shear-only settings (speed, displacement, output, shear-phase Courant number, threads) are
+    left out. If ``sample.preparation_friction`` is set, preparation does not depend on the
+    sphere-sphere friction used for shearing, so that friction is left out too: one prepared
+    sample then seeds a whole friction sweep.
+    """
+    import copy
+    import hashlib
+
+    d = copy.deepcopy(scene.data)
+    d.pop("output", None)
+    for table, keys in SHEAR_ONLY.items():
+        for k in keys:
+            d.get(table, {}).pop(k, None)
+    if d.get("sample", {}).get("preparation_friction") is not None:
+        pm = d["shear_box"].get("particle_material", d["materials"][0]["name"])
+        for it in d.get("interactions", []):
+            if list(it.get("pair", [])) == [pm, pm]:
+                it.pop("friction", None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def shear_attrs(box: ShearBox) -> dict:
@@ -426,15 +458,16 @@ def analyse(path_or_ds, residual_fraction=0.2):
     f_st, f_sb = s["shear_force_upper"].values, s["shear_force_lower"].values
     peak_force = np.nanmax(np.abs(f_sb))
     # closure over the shear phase (relative to the work done on the particles by the walls)
-    from ..ledger import DISSIPATION, STATE
+    from ..ledger import DISSIPATION, MODEL, STATE
 
     t0 = np.flatnonzero(shear)[0]
     first = ds.isel(time=max(t0 - 1, 0))
     last = ds.isel(time=np.flatnonzero(shear)[-1])
     d_state = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in STATE)
     d_diss = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in DISSIPATION)
+    d_model = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in MODEL)
     work = float(last["energy_work_boundary"] - first["energy_work_boundary"])
-    residual = work - d_state - d_diss
+    residual = work - d_state - d_diss - d_model
     return {
         "peak_stress_ratio": float(ratio[k]), "shear_strain_at_peak": float(gamma[k]),
         "vertical_strain_at_peak": float(ev[k]), "displacement_at_peak": float(u[k]),
@@ -450,27 +483,60 @@ def analyse(path_or_ds, residual_fraction=0.2):
     }
 
 
-def run_shear_test(scene, output, *, progress=True, threads=None, log=print, report_dir=None):
-    """Prepare, consolidate and shear; write ``output``; return the summary dict."""
+def run_shear_test(scene, output, *, progress=True, threads=None, log=print, from_checkpoint=None):
+    """Prepare, consolidate and shear; write ``output``; return the summary dict.
+
+    The consolidated state is stored in the dataset (group ``checkpoint``, with the
+    preparation key). ``from_checkpoint`` names a dataset holding one: preparation is then
+    skipped and the run starts at shearing from that sample (its key must match this scene's).
+    """
     from ..api import describe
+    from ..output import read_checkpoint, write_checkpoint
+    from ..solver import checkpoint, restore
 
     t_start = _time.perf_counter()
     box = ShearBox(scene, threads=threads, log=log)
     sim = box.sim
+    key = preparation_key(scene)
     log(describe(sim))
     log(f"shear box {box.length * 1e3:.4g} x {box.width * 1e3:.4g} mm, shear plane at "
         f"{box.lower_height * 1e3:.4g} mm, {sim.P.position.shape[0]} spheres (mean d = "
         f"{box.mean_diameter * 1e3:.4g} mm), sigma_n = {box.normal_stress / 1e3:.4g} kPa")
+    ck = None
+    if from_checkpoint is not None:
+        ck = read_checkpoint(from_checkpoint)
+        if ck.get("preparation_key") != key:
+            raise SceneError(f"{from_checkpoint}: its sample was prepared with other settings "
+                             f"(key {ck.get('preparation_key')} vs this scene's {key}); a checkpoint "
+                             "seeds only runs that differ in shear-phase settings")
     writer = RunWriter(output, sim, scene_toml=scene.text_with_overrides(), title=scene.title,
                        extra_time=SHEAR_TIME, phase_names=PHASES, contacts=scene.data["output"]["contacts"])
-    writer.set_attrs(**shear_attrs(box))
+    writer.set_attrs(**shear_attrs(box), preparation_key=key)
     status = "complete"
     try:
-        writer.sample("deposition", box.extra(sim))
-        writer.frame("deposition")
-        box.deposit(writer, progress)
-        box.consolidate(writer, progress)
-        box.results["shear_start_time"] = sim.time
+        if ck is None:
+            writer.sample("deposition", box.extra(sim))
+            writer.frame("deposition")
+            box.deposit(writer, progress)
+            box.consolidate(writer, progress)
+            box.results["shear_start_time"] = sim.time
+            write_checkpoint(writer.nc, checkpoint(sim), preparation_key=key,
+                             **{k: v for k, v in box.results.items() if isinstance(v, float)})
+        else:
+            restore(sim, ck)
+            box.phase = "consolidation"
+            for k in ("sample_height_H0", "porosity", "coordination_number", "coordination_number_with_walls",
+                      "deposition_time", "consolidation_time", "normal_stress_measured", "shear_start_time"):
+                if k in ck:
+                    box.results[k] = float(ck[k])
+            box.H0 = box.results["sample_height_H0"]
+            sim._time_base = float(ck["time"])
+            sim._step_base = sim.step
+            writer.set_attrs(seeded_from=os.path.abspath(os.fspath(from_checkpoint)))
+            log(f"sample from checkpoint {from_checkpoint}: H0 = {box.H0 * 1e3:.3f} mm, porosity "
+                f"{box.results['porosity']:.4f}")
+            writer.sample("consolidation", box.extra(sim))
+            writer.frame("consolidation")
         writer.set_attrs(**shear_attrs(box))
         box.shear(writer, progress)
     except KeyboardInterrupt:

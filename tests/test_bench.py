@@ -1,0 +1,97 @@
+"""Smoke test of the throughput benchmark harness (structure only, no timing assertions)."""
+import json
+
+import numpy as np
+import pytest
+
+from dem_core import bench
+from dem_core.scenes.generate import lattice_pack
+
+
+def _state_file(path, n=300, seed=3):
+    """A small state file of the reference form: a loose lattice of the paper's spheres."""
+    side, lid = 0.020, 0.012
+    pos, _r = lattice_pack(n, bench.RADIUS, [0, 0, 0], [side, side, lid], seed=seed, gap=0.002)
+    rng = np.random.default_rng(seed)
+    vel = rng.normal(0.0, 0.01, (n, 3))
+    spin = rng.normal(0.0, 1.0, (n, 3))
+    with open(path, "w") as fh:
+        fh.write(f"# smoke packing in a closed box 0<x,y<{side} m, 0<z<{lid} m\n")
+        fh.write(f"# radius {bench.RADIUS} m\n")
+        fh.write("x,y,z,vx,vy,vz,wx,wy,wz\n")
+        for row in np.hstack([pos, vel, spin]):
+            fh.write(",".join(f"{v:.9g}" for v in row) + "\n")
+    return path
+
+
+def test_tiling_keeps_the_packing_and_its_box(tmp_path):
+    st = bench.load_state(str(_state_file(tmp_path / "s.csv", n=200)))
+    assert st["box"] == pytest.approx((0.020, 0.020, 0.012))
+    big = bench.tile_state(st, 2, 3)
+    assert big["position"].shape == (1200, 3)
+    assert big["box"] == pytest.approx((0.040, 0.060, 0.012))
+    assert np.allclose(big["position"][:200], st["position"])
+    assert np.allclose(big["position"][200:400] - st["position"], [0.0, 0.020, 0.0])
+    assert np.all(big["position"][:, :2] < np.array(big["box"][:2]))
+    assert big["seam_overlaps"] == 0
+    assert bench.tiles_for(100000, 11700) == (3, 3)
+
+
+def test_harness_output_structure(tmp_path):
+    path = _state_file(tmp_path / "smoke.csv")
+    proto = bench.Protocol(warmup=5, repeats=2, steps=10, split_blocks=1, split_steps=3,
+                           rebuild_repeats=1, sample_repeats=2, max_retries=0)
+    opts = bench.BenchOptions(states=[str(path)], tiled=[], threads=[1], ledger=["on", "off"],
+                              compile_probe=False, protocol=proto, out_dir=str(tmp_path / "out"),
+                              in_process=True, command="grainlab bench --smoke")
+    out = bench.run_benchmark(opts, log=lambda msg: None)
+    with open(tmp_path / "out" / "bench.json") as fh:
+        data = json.load(fh)
+    md = (tmp_path / "out" / "README.md").read_text()
+    assert md.startswith("# grainlab throughput benchmark")
+    assert "`grainlab bench --smoke`" in md
+    for section in ("## Machine", "## Acceptance", "## Throughput", "## Time split", "## Scaling",
+                    "## Compile time", "## Method"):
+        assert section in md
+    assert data["machine"]["numba"] and data["machine"]["numpy"] and data["machine"]["cpu_model"]
+    (st,) = data["states"]
+    assert st["particles"] == 300 and st["split_error"] is None
+    assert set(st["configs"]) == {"t1-on", "t1-off"}
+    for c in st["configs"].values():
+        assert len(c["particle_steps_per_second"]["values"]) == 2
+        assert c["particle_steps_per_second"]["median"] > 0
+        assert c["contact_steps_per_second"]["median"] >= 0
+        assert c["end"]["verlet_pairs_per_particle"] >= c["end"]["contacts_per_particle"] >= 0
+        assert c["compile_seconds"] > 0
+        assert set(c["split"]["passes"]) == set(bench.PASSES)
+        assert c["split"]["advance_step_seconds"] > 0 and c["rebuild_seconds"]["median"] > 0
+    assert st["output"]["sample_seconds"] > 0 and st["output"]["frame_seconds"] > 0
+    row = bench._split_table(st, "t1-on", data["output_cadence"])
+    assert row["forces"] > 0 and {"ledger", "integration", "detection", "output"} <= set(row)
+    assert out["summary"]["scaling"] == {}
+
+
+def test_pass_timing_restores_the_state(tmp_path):
+    st = bench.load_state(str(_state_file(tmp_path / "s.csv", n=120)))
+    sim = bench.build_simulation(st, threads=1, ledger="on")
+    sim.advance(5)
+    before = [a.copy() for tup in (sim.P, sim.C, sim.WP, sim.W, sim.K) for a in tup
+              if isinstance(a, np.ndarray)]
+    times = bench._time_passes(sim, 3)
+    after = [a for tup in (sim.P, sim.C, sim.WP, sim.W, sim.K) for a in tup if isinstance(a, np.ndarray)]
+    assert all(np.array_equal(x, y) for x, y in zip(before, after))
+    assert all(len(v) == 3 for v in times.values())
+
+
+def test_cli_registers_bench():
+    import argparse
+
+    from grainlab import _cmd_bench
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    _cmd_bench.register(sub)
+    args = parser.parse_args(["bench", "--threads", "1", "--no-tiled", "--quick"])
+    assert args.threads == [1] and args.no_tiled and args.quick
+    assert _cmd_bench._command(args) == "grainlab bench --no-tiled --threads 1 --quick"
+    assert _cmd_bench._command(parser.parse_args(["bench"])) == "grainlab bench"
