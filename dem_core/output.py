@@ -30,6 +30,8 @@ SCHEMA = {
     "time": (("time",), "s", "simulated time", F8),
     "step": (("time",), "1", "step number", "i8"),
     "phase": (("time",), "1", "phase index (see attribute phase_names)", I4),
+    "time_step": (("time",), "s", "time step dt in use", F8),
+    "courant_number": (("time",), "1", "Courant number C = dt / Rayleigh time in use", F8),
     "closure_residual": (("time",), "J", "energy closure residual R = W_b - dE_state - D", F8),
     "closure_residual_relative": (("time",), "1", "|R| / max(|W_b|, D, E_state(0))", F8),
     "contacts": (("time",), "1", "number of particle-particle contacts", I4),
@@ -133,7 +135,7 @@ class RunWriter:
             "tangential_model": sim.requested_tangential,
             "history_layout": json.dumps({"tangential_spring_force": [0, 3], "tangential_spring_energy": [3, 4]}
                                          if sim.spec.history_width else {}),
-            "dt": sim.dt,
+            "dt": sim.dt,            # of the last phase; time_step(time) has every change
             "courant": sim.courant,
             "rayleigh_time": sim.rayleigh_time,
             "time_step_definition": "dt = C * min_i T_R,i; T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766)",
@@ -215,6 +217,7 @@ class RunWriter:
         W = sim.W
         row = {
             "time": sim.time, "step": sim.step, "phase": self._phase(phase),
+            "time_step": sim.dt, "courant_number": sim.courant,
             "closure_residual": residual, "closure_residual_relative": rel,
             "contacts": e["contacts"], "wall_contacts": e["wall_contacts"],
             "sliding_contacts": e["sliding_contacts"], "max_overlap_ratio": e["max_overlap_ratio"],
@@ -309,6 +312,8 @@ class RunWriter:
         try:
             self.flush()
             self.nc.setncattr("run_status", status)
+            self.nc.setncattr("dt", self.sim.dt)
+            self.nc.setncattr("courant", self.sim.courant)
             self.nc.setncattr("wall_seconds", self.sim.wall_seconds)
             self.nc.setncattr("compile_seconds", self.sim.compile_seconds)
             self.nc.setncattr("rebuilds", self.sim.rebuilds)

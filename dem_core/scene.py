@@ -49,7 +49,7 @@ SCHEMA = {
     "shear_box": {"length": NUM, "width": NUM, "lower_height": NUM, "upper_height": NUM,
                   "rim_width": NUM, "wall_material": str, "particle_material": str},
     "sample": {"count": int, "radius": NUM, "grading": list, "seed": int,
-               "preparation_friction": NUM, "column_fill": NUM},
+               "preparation_friction": NUM, "preparation_tangential": str, "column_fill": NUM},
     "protocol": {"normal_stress": NUM, "shear_speed": NUM, "target_displacement": NUM,
                  "max_inertial_number": NUM, "consolidation_tolerance": NUM, "kinetic_ratio": NUM,
                  "deposition_kinetic_ratio": NUM, "preparation_courant": NUM, "servo_relax": NUM,

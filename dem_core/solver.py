@@ -339,12 +339,20 @@ class Simulation:
         pw = self.table[np.ix_(pm_set, wm_set)] if wm_set else np.zeros((1, 1, self.table.shape[2]))
         wall_tangential = tangential if np.any(pw[..., P_MU] > 0) else "none"
         if tangential == "coulomb":
-            for sel, label in ((pp, "particle-particle"), (pw if wm_set else None, "particle-wall")):
-                if sel is None:
-                    continue
-                if np.any((sel[..., P_MU] > 0) & (sel[..., P_DT] <= 0)):
-                    raise SceneError(f"model.tangential = 'coulomb' needs tangential_damping > 0 on every "
-                                     f"{label} interaction with friction (it regularises the Coulomb force)")
+            # the Coulomb-only force min(mu F_n, Ct |v_t|) needs a dashpot to regularise it: a
+            # pair without tangential damping borrows its normal damping factor (Dt = Dn)
+            for a in range(self.table.shape[0]):
+                for b in range(self.table.shape[1]):
+                    row = self.table[a, b]
+                    if row[P_MU] > 0 and row[P_DT] <= 0:
+                        if row[P_DN] <= 0:
+                            raise SceneError(
+                                f"model.tangential = 'coulomb': the pair ({self.materials[a].name}, "
+                                f"{self.materials[b].name}) has friction but neither tangential_damping nor "
+                                "normal damping (restitution < 1) to regularise the Coulomb force")
+                        row[P_DT] = row[P_DN]
+            pp = self.table[np.ix_(pm_set, pm_set)]
+            pw = self.table[np.ix_(pm_set, wm_set)] if wm_set else np.zeros((1, 1, self.table.shape[2]))
         pp_t = tangential if np.any(pp[..., P_MU] > 0) else "none"
         damping = bool(np.any(pp[..., [P_DN, P_DT]] > 0) or np.any(pw[..., [P_DN, P_DT]] > 0))
         rolling = bool(np.any(pp[..., P_MUR] > 0) or np.any(pw[..., P_MUR] > 0))
@@ -858,6 +866,13 @@ def checkpoint(sim) -> dict:
         "wall_pair_history": WP.hist[wlive].copy().reshape(wlive.size, WP.hist.shape[1]),
         "history_slots": json.dumps(list(sim.spec.layout().items())),
         "time": sim.time, "step": sim.step,
+        # the cumulative ledger, so a continued run books from where this one stopped
+        "ledger": sim.K.ledger.sum(axis=0), "ledger_global": sim.K.glob.copy(),
+        "wall_work": W.work.copy(), "wall_impulse": W.impulse.copy(),
+        "particle_dissipation": sim.K.dissipation.sum(axis=0)[order],
+        "roll_torque": P.roll_torque[order].copy(),
+        "initial_energies": json.dumps(sim.initial),
+        "contact_model": sim.spec.canonical(),
     }
 
 
@@ -877,7 +892,7 @@ def restore(sim, ck: dict) -> None:
     P.velocity_pred[order] = ck["velocity"]
     P.spin[order] = ck["spin"]
     P.spin_pred[order] = ck["spin"]
-    P.roll_torque[...] = 0.0
+    P.roll_torque[order] = ck["roll_torque"] if "roll_torque" in ck else 0.0
     for name in ("center", "velocity", "base_velocity", "mode", "target", "force", "elastic_load",
                  "stiffness", "servo_bias"):
         getattr(W, name)[...] = ck[f"wall_{name}"]
@@ -922,7 +937,15 @@ def restore(sim, ck: dict) -> None:
         for o0, n0, size in shared:
             WP.hist[idx, n0:n0 + size] = ck["wall_pair_history"][src, o0:o0 + size]
         WP.touch[idx] = 1
+    K = sim.K
+    K.ledger[...] = 0.0
+    K.ledger[0] = ck["ledger"]
+    K.glob[...] = ck["ledger_global"]
+    W.work[...] = ck["wall_work"]
+    W.impulse[...] = ck["wall_impulse"]
+    K.dissipation[...] = 0.0
+    K.dissipation[0][inv] = ck["particle_dissipation"]
     sim._initial_forces()
-    sim.initial = sim.energies()
+    sim.initial = json.loads(ck["initial_energies"]) if "initial_energies" in ck else sim.energies()
 
 

@@ -13,7 +13,8 @@ from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, analyse, r
 
 DEMO = os.path.join(os.path.dirname(__file__), "..", "dem_core", "scenes", "demo.toml")
 SMALL = ["sample.count=250", "shear_box.length=0.013", "shear_box.width=0.013",
-         "protocol.target_displacement=0.0008", "protocol.shear_samples=200",
+         "protocol.target_displacement=0.0006", "protocol.shear_samples=200",
+         "protocol.max_inertial_number=5e-4",
          "simulation.threads=1", "simulation.courant=0.25", "protocol.frames=3"]
 
 
@@ -75,7 +76,7 @@ def test_wall_impulses_equal_momentum_change(run):
 def test_servo_holds_normal_stress_and_ledger_closes(run):
     _, summary = run
     assert summary["servo_max_deviation"] < 0.02
-    assert summary["max_inertial_number"] <= 1.2e-3
+    assert summary["max_inertial_number"] <= 6e-4
     assert summary["shear_closure_relative_to_work"] < 5e-3
     assert summary["peak_stress_ratio"] > 0.1
 
@@ -108,3 +109,22 @@ def test_checkpoint_seeds_a_shear_run(run, tmp_path):
     with pytest.raises(SceneError, match="prepared with other settings"):
         run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.normal_stress=80e3"]),
                        str(tmp_path / "bad.nc"), progress=False, log=lambda *a: None, from_checkpoint=path)
+
+
+def test_tangential_model_switch_keeps_the_ledger_continuous(run, tmp_path):
+    """Shearing with the Coulomb-only model a sample prepared with Mindlin: the state and the
+    cumulative ledger carry over, and the closure still holds over the shear phase."""
+    path, summary = run
+    out = str(tmp_path / "coulomb.nc")
+    s = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ['model.tangential="coulomb"',
+                                                                "protocol.target_displacement=0.0003"]),
+                       out, progress=False, log=lambda *a: None, from_checkpoint=path)
+    assert s["tangential_model"] == "coulomb"
+    ds = xr.open_dataset(out)
+    assert "tangential=coulomb" in ds.attrs["contact_model"]
+    assert s["shear_closure_relative_to_work"] < 5e-3
+    d0 = xr.open_dataset(path)
+    k = int(np.flatnonzero(d0["phase"].values == 1)[-1])
+    # cumulative dissipation continues from the prepared sample's value
+    assert float(ds["energy_dissipated_normal_damping"][0]) == pytest.approx(
+        float(d0["energy_dissipated_normal_damping"][k]), rel=1e-9)

@@ -166,14 +166,17 @@ class ShearBox:
         sim_t = d["simulation"]
         lo = [-self.rim_width - 2 * rmax, -2 * rmax, -2 * rmax]
         hi = [self.length + self.rim_width + 2 * rmax, self.width + 2 * rmax, top + 2 * rmax]
-        self.sim = Simulation(position=pos, radius=radius, particle_material=self.particle_material,
+        self.shear_tangential = d["model"]["tangential"]
+        self.prep_tangential = smp.get("preparation_tangential", "mindlin")
+        self._sim_args = dict(radius=radius, particle_material=self.particle_material,
                               materials=mats, walls=walls, interactions=its,
-                              tangential=d["model"]["tangential"], ledger=d["model"]["ledger"],
-                              particle_energy=d["model"]["particle_energy"],
+                              ledger=d["model"]["ledger"], particle_energy=d["model"]["particle_energy"],
                               courant=pr["preparation_courant"], gravity=sim_t["gravity"],
-                              skin=sim_t.get("skin"), threads=threads if threads is not None else sim_t["threads"],
+                              skin=sim_t.get("skin"),
+                              threads=threads if threads is not None else sim_t["threads"],
                               max_overlap_ratio=d["watchdog"]["max_overlap_ratio"],
                               max_speed=d["watchdog"].get("max_speed"), domain=(lo, hi))
+        self.sim = Simulation(position=pos, tangential=self.prep_tangential, **self._sim_args)
         from ..contact.params import resolve
 
         self.shear_friction = resolve(self.interactions, self.particle_material, self.particle_material).friction
@@ -274,8 +277,9 @@ class ShearBox:
         lift = float(np.sum(sim.P.mass)) * g * self.mean_diameter
 
         def settled(s):
-            e = s.energies()
-            ek = e["kinetic_translational"] + e["kinetic_rotational"]
+            # translational kinetic energy only: a frictionless sphere keeps a free spin that
+            # never decays and does not move the packing
+            ek = s.energies()["kinetic_translational"]
             return s.time > 1.5 * t_fall and ek < ratio * lift
 
         steps = max(1, int(t_max / sim.dt))
@@ -301,7 +305,7 @@ class ShearBox:
 
         def done(s):
             e = s.energies()
-            ek = e["kinetic_translational"] + e["kinetic_rotational"]
+            ek = e["kinetic_translational"]     # free spins of frictionless spheres never decay
             load = self.cap_load()
             good = abs(load - target) <= tol * target and ek < ratio * max(e["elastic_normal"], 1e-300)
             state["ok"] = state["ok"] + 1 if good else 0
@@ -333,10 +337,35 @@ class ShearBox:
         self.log(f"consolidated: H0 = {self.H0 * 1e3:.3f} mm, porosity {porosity:.4f}, coordination "
                  f"number {z:.3f} ({z_mech:.3f} with walls), sigma_n = {self.cap_load() / self.area / 1e3:.2f} kPa")
 
+    def switch_model(self, tangential, writer=None):
+        """Continue the run with another tangential model (checkpoint, rebuild, restore).
+
+        The state, the contact history shared by both models and the cumulative ledger carry
+        over, so the time series stay continuous across the switch.
+        """
+        from ..solver import Simulation, checkpoint, restore
+
+        old = self.sim
+        if old.requested_tangential == tangential:
+            return
+        ck = checkpoint(old)
+        new = Simulation(position=ck["position"], tangential=tangential, **self._sim_args)
+        restore(new, ck)
+        new._time_base, new._step_base, new.step = old.time, old.step, old.step
+        new.set_time_step(dt=old.dt)
+        new.wall_seconds, new.compile_seconds = old.wall_seconds, old.compile_seconds + new.compile_seconds
+        self.sim = new
+        if writer is not None:
+            writer.sim = new
+            writer.set_attrs(preparation_contact_model=old.spec.canonical(),
+                             contact_model=new.spec.canonical(), tangential_model=tangential)
+        self.log(f"tangential model for shearing: {tangential} (prepared with {old.requested_tangential})")
+
     def shear(self, writer=None, progress=True):
-        sim, pr = self.sim, self.protocol
         if self.H0 is None:
             raise RuntimeError("shear() needs a consolidated sample")
+        self.switch_model(self.shear_tangential, writer)
+        sim, pr = self.sim, self.protocol
         sim.set_time_step(courant=self.shear_courant)
         imax = float(pr["max_inertial_number"])
         rate_max = imax / (self.mean_diameter * math.sqrt(self.density / self.normal_stress))
@@ -351,6 +380,10 @@ class ShearBox:
             self.log(f"warning: shear speed {v:.3g} m/s gives inertial number {inertial:.2e} > {imax:.0e}")
         if self.prep_friction is not None:
             sim.set_friction(self.particle_material, self.particle_material, self.shear_friction)
+        if writer is not None:
+            writer.set_attrs(preparation_dt=float(self.protocol["preparation_courant"]) * sim.rayleigh_time,
+                             preparation_courant=float(self.protocol["preparation_courant"]),
+                             shear_dt=sim.dt, shear_courant=sim.courant, dt=sim.dt, courant=sim.courant)
         self.phase = "shear"
         self.cap0 = self.cap_height()
         self.x0 = float(sim.W.center[sim.wall_index["upper_left"], 0])
@@ -386,14 +419,15 @@ SHEAR_ONLY = {
     "protocol": ("shear_speed", "target_displacement", "shear_samples", "frames", "max_inertial_number"),
     "simulation": ("courant", "threads"),
     "scene": ("title", "description"),
+    "model": ("tangential",),   # the sample is prepared with sample.preparation_tangential
 }
 
 
 def preparation_key(scene) -> str:
     """A hash of every setting that shapes the prepared (consolidated) sample.
 
-    Shear-only settings (speed, displacement, output, shear-phase Courant number, threads) are
-    left out. If ``sample.preparation_friction`` is set, preparation does not depend on the
+    Shear-only settings (speed, displacement, output, shear-phase Courant number, threads, the
+    tangential model used for shearing) are left out. If ``sample.preparation_friction`` is set, preparation does not depend on the
     sphere-sphere friction used for shearing, so that friction is left out too: one prepared
     sample then seeds a whole friction sweep.
     """
@@ -540,7 +574,7 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
         writer.set_attrs(**shear_attrs(box))
         box.shear(writer, progress)
     except KeyboardInterrupt:
-        status = f"interrupted at step {sim.step} (phase {box.phase})"
+        status = f"interrupted at step {box.sim.step} (phase {box.phase})"
         raise
     except Exception as exc:
         status = f"failed in phase {box.phase}: {type(exc).__name__}: {exc}"
@@ -551,9 +585,11 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
     summary = dict(box.results)
     summary.update(analyse(output))
     summary["wall_seconds"] = _time.perf_counter() - t_start
+    sim = box.sim
     summary["solver_seconds"] = sim.wall_seconds
     summary["compile_seconds"] = sim.compile_seconds
     summary["steps"] = sim.step
+    summary["tangential_model"] = sim.requested_tangential
     import netCDF4
 
     with netCDF4.Dataset(output, "a") as nc:
