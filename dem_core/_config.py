@@ -2,13 +2,63 @@
 
 ``fastmath`` stays off for every kernel that feeds the energy ledger: re-association changes
 results bit for bit between builds and breaks reproducibility of the closure residual.
-``CACHE`` applies only to module-level leaf kernels; kernels composed by a factory are never
-cached on disk (Numba keys its cache by qualified name and line, so specialisations of one
-factory would collide).
+
+Caching. Module-level leaf kernels are cached on disk (``cache=True``); kernels composed by a
+factory never are (Numba keys its cache by qualified name and line, so the specialisations of
+one factory would collide). Numba invalidates a cached function only when *its own* source
+file changes, not when a kernel it calls (and inlines) changes in another file, so a stale
+cache could silently run old physics. grainlab therefore keeps its cache in a directory keyed by
+a hash of every ``dem_core`` source file and the Numba version: any edit starts a fresh cache.
+The directory is ``$GRAINLAB_CACHE_DIR`` or ``~/.cache/grainlab`` (``$XDG_CACHE_HOME``); a
+``NUMBA_CACHE_DIR`` set by the user is respected as it is. ``GRAINLAB_NO_CACHE=1`` disables
+caching.
 """
+import hashlib
 import os
+import shutil
 
 FASTMATH = False
 CACHE = os.environ.get("GRAINLAB_NO_CACHE", "0") != "1"
+
+
+def _source_hash() -> str:
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for root, _dirs, files in sorted(os.walk(here)):
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(root, name)
+                h.update(os.path.relpath(path, here).encode())
+                with open(path, "rb") as fh:
+                    h.update(fh.read())
+    import numba
+
+    h.update(numba.__version__.encode())
+    return h.hexdigest()[:16]
+
+
+def _setup_cache():
+    import numba
+
+    if not CACHE or os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    base = os.environ.get("GRAINLAB_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "grainlab")
+    path = os.path.join(base, "numba-" + _source_hash())
+    try:
+        os.makedirs(path, exist_ok=True)
+        # keep the three most recent source versions
+        olds = sorted((os.path.join(base, d) for d in os.listdir(base) if d.startswith("numba-")),
+                      key=os.path.getmtime)
+        for old in olds[:-3]:
+            if old != path:
+                shutil.rmtree(old, ignore_errors=True)
+        os.utime(path)
+    except OSError:
+        return  # an unwritable home: Numba falls back to __pycache__ next to the sources
+    numba.config.CACHE_DIR = path
+
+
+_setup_cache()
 
 LEAF = dict(cache=CACHE, fastmath=FASTMATH, nogil=True)

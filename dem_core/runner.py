@@ -46,11 +46,23 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
     done = 0
     k = 0
     last_post = 0.0
+    from .errors import SimulationError as _SimErr
+
     try:
         while done < steps:
             n = min(sample_every, steps - done)
             record = k in frame_at
-            sim.advance(n, record=record)
+            try:
+                sim.advance(n, record=record)
+            except _SimErr:
+                # keep the failing state: a last sample and frame (without contacts)
+                if writer is not None:
+                    try:
+                        writer.sample(phase, None)
+                        writer.frame(phase)
+                    except Exception:  # noqa: BLE001 - the original error matters more
+                        pass
+                raise
             done += n
             bar.update(n)
             ex = extra(sim) if extra is not None else None

@@ -36,7 +36,7 @@ SCHEMA = {
                    "skin": NUM, "seed": int},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
     "model": {"tangential": str, "ledger": bool, "particle_energy": bool},
-    "watchdog": {"max_overlap_ratio": NUM, "max_speed": NUM},
+    "watchdog": {"max_overlap_ratio": NUM, "max_speed": NUM, "max_energy_growth": NUM},
     "materials": {"name": str, "density": NUM, "young_modulus": NUM, "shear_modulus": NUM,
                   "poisson_ratio": NUM, "rigid": bool},
     "interactions": {"pair": list, "friction": NUM, "rolling_friction": NUM, "restitution": NUM,
@@ -368,7 +368,8 @@ class Scene:
                           courant=sim_t.get("courant"), dt=sim_t.get("dt"),
                           gravity=sim_t["gravity"], skin=sim_t.get("skin"),
                           threads=threads if threads is not None else sim_t["threads"],
-                          max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"))
+                          max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"),
+                          max_energy_growth=wd.get("max_energy_growth", 0.5))
 
     def duration(self):
         d = self.data["simulation"].get("duration")

@@ -276,7 +276,7 @@ class Simulation:
                  interactions=(), velocity=None, spin=None, tangential="mindlin", ledger=True,
                  particle_energy=True, courant=0.2, dt=None, gravity=(0.0, 0.0, -9.81),
                  skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
-                 potential_reference=(0.0, 0.0, 0.0), domain=None):
+                 max_energy_growth=0.5, potential_reference=(0.0, 0.0, 0.0), domain=None):
         from .contact.params import build_table
         from .integrate import check_courant, rayleigh_times
 
@@ -391,6 +391,7 @@ class Simulation:
         if not (self.skin > 0):
             raise SceneError(f"simulation.skin = {skin!r}: must be > 0 [m]")
         self.limits = _c([max_overlap_ratio, max_speed if max_speed is not None else np.inf])
+        self.max_energy_growth = float(max_energy_growth)
         self.potential_reference = _c(potential_reference)
         self.domain = None if domain is None else (_c(domain[0]), _c(domain[1]))
 
@@ -461,6 +462,7 @@ class Simulation:
         self._contact_pass = build_contact_pass(self.spec)
         self._rebuild()
         self._initial_forces()
+        self._check_initial_overlaps()
         # compile the step loop now (a zero-step call), so its cost is counted here
         self._advance(0, False, True, False, self.dt, self.gravity, self.skin, self.limits,
                       self.table, self.P, self.C, self.WP, self.W, self.K)
@@ -488,6 +490,19 @@ class Simulation:
                 i = int(np.flatnonzero(out)[0])
                 raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies outside the "
                                  f"domain {lo.tolist()} .. {hi.tolist()}")
+
+    def _check_initial_overlaps(self):
+        """A generator that leaves overlaps past the watchdog limit is a scene error."""
+        d = self.K.diag
+        c = int(np.argmax(d[:, 0]))
+        worst = float(d[c, 0])
+        if worst > self.limits[0]:
+            i, j = int(d[c, 1]), int(d[c, 2])
+            who = (f"particles {int(self.P.pid[i])} and {int(self.P.pid[j])}" if j >= 0 else
+                   f"particle {int(self.P.pid[i])} and wall '{self.walls[-1 - j].name}'")
+            raise SceneError(f"initial state: {who} overlap by {worst:.3g} of the smaller radius "
+                             f"(watchdog limit {self.limits[0]:.3g}); the placement must leave the "
+                             "spheres apart (or raise watchdog.max_overlap_ratio)")
 
     def _rebuild(self):
         P, K = self.P, self.K
@@ -652,6 +667,7 @@ class Simulation:
             resume = False
         self.wall_seconds += _time.perf_counter() - t0
         self._record_valid = record
+        self._check_energy()
         if self.domain is not None:
             lo, hi = self.domain
             out = np.any((self.P.position < lo) | (self.P.position > hi), axis=1)
@@ -662,6 +678,34 @@ class Simulation:
                     f"{idx.size} particle(s) left the domain by step {self.step} "
                     f"(t = {self.time:.6g} s): particle ids {ids}; first at "
                     f"{self.P.position[idx[0]].tolist()}", step=self.step, particles=ids)
+
+    def _check_energy(self):
+        """Energy runaway: the ledger says energy is being created (R < -growth x scale).
+
+        A stable explicit scheme keeps the closure residual small; an unstable one pumps
+        energy into the particles, which shows first as a large negative residual.
+        """
+        if not self.spec.ledger or not np.isfinite(self.max_energy_growth):
+            return
+        e = self.energies()
+        residual, _rel = self.closure(e)
+        from .ledger import DISSIPATION, STATE
+
+        i = self.initial
+        scale = max(abs(e["work_boundary"] - i["work_boundary"]),
+                    sum(e[k] - i[k] for k in DISSIPATION),
+                    sum(abs(i[k]) for k in STATE if k != "potential_gravity"),
+                    abs(e["potential_gravity"] - i["potential_gravity"]), 1e-300)
+        if not (-residual <= self.max_energy_growth * scale):
+            v2 = (self.P.velocity ** 2).sum(axis=1)
+            k = int(np.nanargmax(np.where(np.isfinite(v2), v2, np.inf)))
+            pid = int(self.P.pid[k])
+            raise SimulationError(
+                f"energy runaway by step {self.step} (t = {self.time:.6g} s): the particles hold "
+                f"{-residual:.3e} J more than the boundaries and gravity gave them "
+                f"({-residual / scale:.2f} of the energy exchanged, limit {self.max_energy_growth:.2f}); "
+                f"fastest particle {pid} at {np.sqrt(v2[k]):.3g} m/s; the time step {self.dt:.3e} s "
+                f"(C = {self.courant:.3g}) is likely unstable for this scene", step=self.step, particles=[pid])
 
     def _raise_watchdog(self, status):
         out = self.K.out

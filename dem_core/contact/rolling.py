@@ -18,9 +18,12 @@ def rolling_projection(wx, wy, wz, strength, inertia, dt):
 
     Returns the new spin (3 floats) and the rolling torque that produced it (3 floats) [N m].
     """
-    w = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if w == 0.0 or strength == 0.0:
+    w2 = wx * wx + wy * wy + wz * wz
+    if strength == 0.0 or w2 < 1e-300:
+        # no friction, or a spin below 1e-150 rad/s: physically stopped; acting on it would
+        # only let round-off in the denormal range flip its sign
         return wx, wy, wz, 0.0, 0.0, 0.0
+    w = math.sqrt(w2)
     dw = dt * strength / inertia
     factor = 1.0 - dw / w if dw < w else 0.0
     nwx = wx * factor

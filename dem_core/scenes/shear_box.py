@@ -175,7 +175,9 @@ class ShearBox:
                               skin=sim_t.get("skin"),
                               threads=threads if threads is not None else sim_t["threads"],
                               max_overlap_ratio=d["watchdog"]["max_overlap_ratio"],
-                              max_speed=d["watchdog"].get("max_speed"), domain=(lo, hi))
+                              max_speed=d["watchdog"].get("max_speed"),
+                              max_energy_growth=d["watchdog"].get("max_energy_growth", 0.5),
+                              domain=(lo, hi))
         self.sim = Simulation(position=pos, tangential=self.prep_tangential, **self._sim_args)
         from ..contact.params import resolve
 
@@ -517,6 +519,28 @@ def analyse(path_or_ds, residual_fraction=0.2):
     }
 
 
+def accuracy_warnings(summary, sim, closure=1e-2, servo=0.02, balance=0.02, inertial=1e-3):
+    """Plain-language warnings when a finished run's numbers cannot be trusted."""
+    out = []
+    c = summary.get("shear_closure_relative_to_work", 0.0)
+    if c == c and c > closure:
+        out.append(f"the shear-phase closure residual is {c:.2e} of the boundary work (> {closure:.0e}): "
+                   f"the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too coarse for this load; "
+                   "reduce simulation.courant")
+    d = summary.get("servo_max_deviation", 0.0)
+    if d == d and d > servo:
+        out.append(f"the cap held sigma_n only within {d:.1%} (> {servo:.0%}): the sample response is "
+                   "too dynamic for the servo; reduce the shear speed or the Courant number")
+    f = summary.get("formula5_max_mismatch", 0.0)
+    if f == f and f > balance:
+        out.append(f"F_st and F_sb differ by up to {f:.1%} of the peak shear force (> {balance:.0%}): "
+                   "the test is not quasi-static; reduce the shear speed or the Courant number")
+    i = summary.get("max_inertial_number", 0.0)
+    if i == i and i > 1.2 * inertial:
+        out.append(f"the inertial number reached {i:.2e} (> {inertial:.0e}): not quasi-static")
+    return out
+
+
 def run_shear_test(scene, output, *, progress=True, threads=None, log=print, from_checkpoint=None):
     """Prepare, consolidate and shear; write ``output``; return the summary dict.
 
@@ -590,6 +614,9 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
     summary["compile_seconds"] = sim.compile_seconds
     summary["steps"] = sim.step
     summary["tangential_model"] = sim.requested_tangential
+    summary["warnings"] = accuracy_warnings(summary, sim)
+    for w in summary["warnings"]:
+        log(f"warning: {w}")
     import netCDF4
 
     with netCDF4.Dataset(output, "a") as nc:
