@@ -21,13 +21,15 @@ Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
   directory) and with that cache warm;
 * the per-particle cost at ~3,000 / 11,700 / 100,000 (and optionally 1,000,000) particles.
 
-Fair ratios on a noisy, shared machine: all configurations of one state live in one process
-and are advanced in lockstep (the same number of steps, in a rotating order), so that ledger
-on/off and 1/2-thread ratios compare the same physical state measured in the same epoch of
-machine load. Numba's thread count is set to each simulation's ``threads`` before each of its
-calls (it can only be lowered below ``NUMBA_NUM_THREADS``, which the worker process sets).
-Each state runs in a fresh worker subprocess (``python -m dem_core.bench worker ...``), which
-also bounds the memory of the large states.
+Fair ratios on a noisy, shared machine: the ledger modes of one thread count live in one worker
+process (``python -m dem_core.bench worker ...``) and are advanced in lockstep (the same number
+of steps, in a rotating order), so that ledger on/off ratios compare the same physical state
+measured in the same epoch of machine load; rounds during which other processes kept the CPUs
+busy are discarded and rerun after waiting for a quiet machine (``Protocol.max_other_load``).
+Each thread count has its own fresh worker (``NUMBA_NUM_THREADS`` = its thread count), so a
+1-thread run never shares its process with an idle thread pool; every worker runs the same
+protocol from the same file, so all configurations of a state are timed at the same simulated
+times. Fresh workers also bound the memory of the large states.
 
 Large states are made by tiling the 11,700-particle packing in x and y: copy k (kx, ky) is the
 packing shifted by (kx Lx, ky Ly, 0), velocities and spins copied, and the box is enlarged to
@@ -590,7 +592,7 @@ def measure_output(sim, sample_repeats: int = 64) -> dict:
 
 # ---------------------------------------------------------------------------- compile probe
 # the probe process starts with this snippet, so the import of dem_core (and numba) is timed
-_PROBE_SNIPPET = ("import sys, time; t0 = time.perf_counter(); import dem_core; "
+_PROBE_SNIPPET = ("import sys, time; t0 = time.perf_counter(); import dem_core.solver; "
                   "t = time.perf_counter() - t0; from dem_core.bench import _probe_main; "
                   "sys.exit(_probe_main(sys.argv[1], sys.argv[2], t))")
 
@@ -749,6 +751,11 @@ class BenchOptions:
     command: str = "grainlab bench"
 
 
+# keys of a worker's result that describe the state (the rest describes the worker's run)
+_STATE_KEYS = ("name", "source", "particles", "box", "tiles", "seam_overlaps", "split_error",
+               "output", "configs")
+
+
 def run_benchmark(opts: BenchOptions, log=None) -> dict:
     """Run everything, write ``bench.json`` and ``README.md`` into ``opts.out_dir``; returns the result."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -782,32 +789,54 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
         large = n_est > 500000
         proto = opts.large_protocol if (large and opts.large_protocol is not None) else opts.protocol
         modes = opts.large_ledger if (large and opts.large_ledger) else opts.ledger
-        configs = [Config(t, led) for led in modes for t in opts.threads]
-        if opts.particle_energy_split and name == ACCEPTANCE_STATE and not job["tiles"] and "on" in modes:
-            configs.append(Config(1, "on-nopp"))
-        job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"],
-                    "configs": [asdict(c) for c in configs], "protocol": asdict(proto)}
+        # one worker process per thread count: the ledger modes of one thread count are
+        # interleaved in lockstep; a 1-thread run never shares its process with a thread pool
+        groups = []
+        for t in opts.threads:
+            configs = [Config(t, led) for led in modes]
+            if (t == 1 and opts.particle_energy_split and name == ACCEPTANCE_STATE
+                    and not job["tiles"] and "on" in modes):
+                configs.append(Config(1, "on-nopp"))
+            groups.append((t, configs))
         log(f"grainlab bench: {name}{' tiled %dx%d' % tuple(job['tiles']) if job['tiles'] else ''} "
-            f"(~{n_est} particles), configs {[c.key for c in configs]}")
-        quiet = wait_quiet(opts.wait_quiet, log) if opts.wait_quiet > 0 else None
-        if opts.in_process:
-            st = load_state(job["state"])
-            if job["tiles"]:
-                st = tile_state(st, *job["tiles"])
-            t0 = time.perf_counter()
-            res = measure_state(st, configs, proto, log)
-            res["dispatch_overhead_seconds"] = _dispatch_overhead()
-            res["threading_layer"] = None
-            res["peak_rss_mib"] = None
-            wall = time.perf_counter() - t0
-        else:
-            res, wall = _run_worker(job_full, env, log)
-        res["worker_seconds"] = wall
-        res["wait_quiet"] = quiet
-        res["protocol"] = asdict(proto)
+            f"(~{n_est} particles), configs {[c.key for _t, g in groups for c in g]}")
+        merged = None
+        for t, configs in groups:
+            quiet = wait_quiet(opts.wait_quiet, log) if opts.wait_quiet > 0 else None
+            if opts.in_process:
+                st = load_state(job["state"])
+                if job["tiles"]:
+                    st = tile_state(st, *job["tiles"])
+                t0 = time.perf_counter()
+                res = measure_state(st, configs, proto, log)
+                res["dispatch_overhead_seconds"] = _dispatch_overhead()
+                res["threading_layer"] = None
+                res["peak_rss_mib"] = None
+                wall = time.perf_counter() - t0
+            else:
+                job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"],
+                            "configs": [asdict(c) for c in configs], "protocol": asdict(proto)}
+                res, wall = _run_worker(job_full, dict(env, NUMBA_NUM_THREADS=str(t)), log)
+            res["worker_seconds"] = wall
+            res["wait_quiet"] = quiet
+            res["threads"] = t
+            worker = {k: res.pop(k) for k in list(res) if k not in _STATE_KEYS}
+            if merged is None:
+                merged = dict(res, configs={}, workers=[])
+            merged["configs"].update(res["configs"])
+            if merged.get("output") is None:
+                merged["output"] = res.get("output")
+            if res.get("split_error") and not merged.get("split_error"):
+                merged["split_error"] = res["split_error"]
+            merged["workers"].append(worker)
+        merged["protocol"] = asdict(proto)
+        merged["worker_seconds"] = sum(w["worker_seconds"] for w in merged["workers"])
+        merged["dispatch_overhead_seconds"] = merged["workers"][0].get("dispatch_overhead_seconds")
+        merged["threading_layer"] = next((w["threading_layer"] for w in merged["workers"]
+                                          if w.get("threading_layer")), None)
         if job.get("target"):
-            res["target_particles"] = job["target"]
-        results.append(res)
+            merged["target_particles"] = job["target"]
+        results.append(merged)
     probes = []
     if opts.compile_probe and not opts.in_process:
         probe_state = next((s for s in states if os.path.basename(s) == REFERENCE_FILES[0]), states[0])
@@ -957,9 +986,9 @@ def render_markdown(out: dict) -> str:
         f"{m['numba']} | {m['numpy']} | {m['llvmlite']} | {m['python']} | "
         f"{', '.join(f'{x:.2f}' for x in (m.get('load_average') or []))} |",
         "",
-        "The machine is shared and its timings are noisy: every figure is a median of repeated runs, "
-        "and ratios compare configurations advanced in lockstep in one process (same state, same "
-        "epoch of load).",
+        "The machine may be shared and its timings noisy: every figure is a median of repeated runs; "
+        "ledger on/off ratios compare configurations advanced in lockstep in one process (same state, "
+        "same epoch of load); rounds disturbed by other processes are rerun (see Throughput).",
         "",
         f"## Acceptance ({ACCEPTANCE_STATE}, ledger on)",
         "",
@@ -1016,15 +1045,20 @@ def render_markdown(out: dict) -> str:
                 f"{c['rebuilds_in_timed_runs']} | {c['cpu_over_wall']['median']:.2f} | "
                 f"{c['preemptions_per_second']['median']:.0f} | "
                 f"{_fmt(c['particle_steps_per_cpu_second']['median'] / 1e6 if c['particle_steps_per_cpu_second'] else None)} |")
-    lines += ["", "Other processes during each state's timed runs (CPUs they kept busy: machine busy time "
-              "from /proc/stat minus this benchmark's; a round of timed calls or a split block during which "
-              "they used more than 0.3 CPUs is discarded and rerun after waiting for a quiet machine, up to a "
-              "limit; and the load average at start -> end): " + "; ".join(
-                  f"{st['name']} {_fmt(st.get('other_load_cpus'))} CPUs "
-                  f"({st.get('discarded_rounds', 0)} disturbed rounds discarded and rerun, "
-                  f"{st.get('kept_disturbed_rounds', 0)} kept), "
-                  f"{'/'.join(f'{x:.1f}' for x in st['load_average_start'] or [])} -> "
-                  f"{'/'.join(f'{x:.1f}' for x in st['load_average_end'] or [])}" for st in out["states"]) + "."]
+    lines += ["", "Each state runs in one worker process per thread count. Other processes during each "
+              "worker's timed runs (CPUs they kept busy: machine busy time from /proc/stat minus this "
+              "benchmark's; a round of timed calls or a split block during which they used more than "
+              "0.3 CPUs is discarded and rerun after waiting for a quiet machine, up to a limit), and "
+              "the load average at start -> end:", ""]
+    for st in out["states"]:
+        for w in st.get("workers", []):
+            lines.append(
+                f"* {st['name']}, {w.get('threads')} thread{'s' if w.get('threads', 1) > 1 else ''}: "
+                f"{_fmt(w.get('other_load_cpus'))} CPUs used by others; "
+                f"{w.get('discarded_rounds', 0)} disturbed rounds discarded and rerun, "
+                f"{w.get('kept_disturbed_rounds', 0)} disturbed rounds kept; load "
+                f"{'/'.join(f'{x:.1f}' for x in w.get('load_average_start') or [])} -> "
+                f"{'/'.join(f'{x:.1f}' for x in w.get('load_average_end') or [])}")
     # ---------------------------------------------------------------- split
     cad = out["output_cadence"]
     lines += ["", "## Time split of one step", "",
@@ -1127,13 +1161,12 @@ def render_markdown(out: dict) -> str:
               f"nu = {POISSON}; 6 steel walls of the box with the same elastic constants; mu = {FRICTION} on spheres "
               f"and walls, e = {RESTITUTION}, tangential = mindlin, gravity 9.81 m/s^2 down, dt = {DT:g} s "
               "(fixed).",
-              f"* Protocol per state: every configuration is built in one worker process, warmed up "
-              f"{proto['warmup']} steps, then {proto['repeats']} timed `advance({proto['steps']})` calls per "
-              "configuration in a rotating order (lockstep); then "
+              f"* Protocol per state and thread count: the ledger modes are built in one fresh worker process, "
+              f"warmed up {proto['warmup']} steps, then {proto['repeats']} timed `advance({proto['steps']})` calls "
+              "per configuration in a rotating order (lockstep); then "
               f"{proto['split_blocks']} blocks of `advance({proto['split_steps']})` (timed) + "
               f"{proto['split_steps']} timed calls of each pass; then {proto['rebuild_repeats']} timed `_rebuild()` calls.",
-              "* Threads: `Simulation(threads=t)`, with `numba.set_num_threads(t)` before each call; the worker "
-              "sets `NUMBA_NUM_THREADS` to the largest t; Numba threading layer: "
+              "* Threads: `Simulation(threads=t)` in a worker with `NUMBA_NUM_THREADS=t`; Numba threading layer: "
               f"{', '.join(sorted({str(st.get('threading_layer')) for st in out['states'] if st.get('threading_layer')})) or 'n/a'}. "
               "Ledger off = `Simulation(ledger=False, "
               "particle_energy=False)`; on = the defaults (ledger and per-particle shares); on-nopp = "

@@ -403,6 +403,8 @@ def _clean(summary: dict) -> dict:
         v = summary.get(k)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[k] = None if (isinstance(v, float) and not math.isfinite(v)) else v
+    if summary.get("warnings"):
+        out["warnings"] = [str(w) for w in summary["warnings"]]
     return out
 
 
@@ -417,6 +419,15 @@ def _announce(kind: str, spec: dict, **more):
                                                      "time": _time.time(), **more})
     except Exception:  # noqa: BLE001 - not on a worker (a plain call): nothing to tell
         pass
+
+
+def _worker_address():
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except Exception:  # noqa: BLE001 - not on a worker
+        return None
 
 
 def run_case(spec: dict) -> dict:
@@ -437,7 +448,7 @@ def run_case(spec: dict) -> dict:
         if fh is not None:
             print(*args, file=fh, flush=True)
 
-    result = {"name": spec["name"], "started": started, "worker": host}
+    result = {"name": spec["name"], "started": started, "process": host, "worker": _worker_address()}
     try:
         from .scene import Scene
         from .scenes.shear_box import run_shear_test
@@ -458,6 +469,32 @@ def run_case(spec: dict) -> dict:
     result["finished"] = _time.time()
     result["wall_seconds"] = _time.perf_counter() - t0
     return result
+
+
+def warm_up(spec: dict) -> dict:
+    """Compile a case's kernels in this worker process, without running it (a Dask task).
+
+    Submitted to every worker while the preparing cases run, so that the workers waiting for
+    a checkpoint compile their (per-process, memoised) Numba kernels meanwhile instead of on the
+    critical path: it builds the case's ``ShearBox`` and takes a few steps with the preparation
+    model and with the shear model. Never raises; returns {ok, seconds, error}.
+    """
+    threads = int(spec.get("threads", 1))
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
+    t0 = _time.perf_counter()
+    try:
+        from .scene import Scene
+        from .scenes.shear_box import ShearBox
+
+        scene = Scene.from_toml(spec["scene"], overrides=spec["overrides"])
+        box = ShearBox(scene, threads=threads, log=lambda *a: None)
+        for model in dict.fromkeys([box.prep_tangential, box.shear_tangential]):
+            box.switch_model(model)
+            box.sim.advance(2, record=True)
+            box.sim.energies()
+        return {"ok": True, "seconds": _time.perf_counter() - t0, "error": None}
+    except Exception as exc:  # noqa: BLE001 - a failed warm-up costs nothing but its time
+        return {"ok": False, "seconds": _time.perf_counter() - t0, "error": f"{type(exc).__name__}: {exc}"}
 
 
 # --------------------------------------------------------------------------------- manifest
@@ -508,7 +545,7 @@ class _Manifest:
                 "name": c.name, "index": c.index, "values": c.values, "overrides": c.overrides,
                 "output": c.output, "log": c.name + ".log", "preparation_key": c.preparation_key,
                 "prepares": c.prepares, "seeded_from": c.seed, "status": "pending", "error": None,
-                "wall_seconds": None, "started": None, "finished": None, "worker": None,
+                "wall_seconds": None, "started": None, "finished": None, "worker": None, "process": None,
                 "attempts": int(old.get(c.name, {}).get("attempts", 0) or 0), "reused": False,
                 "summary": {},
             } for c in plan.cases],
@@ -553,10 +590,9 @@ def local_cluster(workers, threads_per_case=1):
     t = str(int(threads_per_case))
     env = {"NUMBA_NUM_THREADS": t, "OMP_NUM_THREADS": t, "OPENBLAS_NUM_THREADS": t, "MKL_NUM_THREADS": t}
     # a worker that dies (a crash, the OOM killer) is retried once, not three times
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.worker.daemon": False}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                            dashboard_address=None, env=env, host="127.0.0.1")
+                            dashboard_address=":0", env=env, host="127.0.0.1")
 
 
 def _fmt_seconds(s):
@@ -620,7 +656,7 @@ class _Progress:
 # --------------------------------------------------------------------------------- the sweep
 def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, threads_per_case=1,
               force=False, runner=None, progress=True, out=sys.stderr, interval=10.0,
-              command=None) -> dict:
+              command=None, warm_up=True) -> dict:
     """Run (or resume) the sweep ``plan`` into the folder ``outdir``; returns the manifest.
 
     Parameters
@@ -634,6 +670,8 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
     runner : the task function (default ``run_case``); a test hook (it must accept and return
         what ``run_case`` does and be importable or picklable on the workers)
     progress : print a status line to ``out`` when a case starts or ends and every ``interval`` s
+    warm_up : while the preparing cases run, let every worker compile the kernels of the cases
+        that wait for them (``warm_up``)
     """
     from distributed import Client, wait
 
@@ -658,7 +696,8 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
                 man.update(c.name, status="complete", reused=True, error=None,
                            wall_seconds=prev.get("wall_seconds") or summ.get("wall_seconds"),
                            started=prev.get("started"), finished=prev.get("finished"),
-                           worker=prev.get("worker"), summary=prev.get("summary") or summ)
+                           worker=prev.get("worker"), process=prev.get("process"),
+                           summary=prev.get("summary") or summ)
                 continue
         todo.append(c)
     man.write()
@@ -685,7 +724,7 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
             print(f"sweep: {len(todo)} case(s) to run of {len(plan.cases)} on {slots} worker slot(s) "
                   f"({client.scheduler.address}); manifest {man.path}", file=out, flush=True)
         _execute(plan, outdir, client, todo, man, runner, int(threads_per_case),
-                 _Progress(man, slots, out, interval, progress), wait)
+                 _Progress(man, slots, out, interval, progress), wait, warm_up_workers=warm_up)
     finally:
         man.data["finished"] = _iso(_time.time())
         man.data["wall_seconds"] = _time.time() - t_start
@@ -707,7 +746,7 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
     return man.data
 
 
-def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait):
+def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_up_workers=True):
     token = uuid.uuid4().hex[:8]
     topic = f"{EVENT_TOPIC}-{token}"
     events = queue.Queue()
@@ -739,6 +778,14 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait):
 
     for c in ready:
         submit(c)
+    warm = []
+    if waiting and warm_up_workers:
+        # the workers idle while the preparing cases run compile the dependents' kernels
+        first = next(iter(waiting.values()))[0]
+        spec = {"scene": plan.scene, "overrides": first.overrides, "threads": threads}
+        for addr in client.nthreads():
+            warm.append(client.submit(warm_up, spec, workers=[addr], allow_other_workers=False, pure=False,
+                                      key=f"grainlab-sweep-warm-up-{token}-{addr}", priority=-1))
     man.write()
     prog.show(force=True)
 
@@ -765,7 +812,7 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait):
     while futures:
         try:
             done, _ = wait(list(futures), timeout=1.0, return_when="FIRST_COMPLETED")
-        except Exception:  # noqa: BLE001 - distributed's TimeoutError: nothing finished yet
+        except TimeoutError:   # distributed.TimeoutError is the builtin one: nothing finished yet
             done = set()
         changed = drain()
         for fut in done:
@@ -791,8 +838,9 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait):
                 rec.pop("traceback", None)
             if res.get("started"):
                 upd["started"] = _iso(res["started"])
-            if res.get("worker"):
-                upd["worker"] = res["worker"]
+            for k in ("worker", "process"):
+                if res.get(k):
+                    upd[k] = res[k]
             man.update(c.name, **upd)
             man.t_started.pop(c.name, None)
             if upd["status"] == "complete":
@@ -806,10 +854,12 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait):
         prog.show()
     for name in list(waiting):   # dependents of a case that never ran (cannot happen; be safe)
         fail_dependents(name, "it did not run")
+    if warm:
+        client.cancel([f for f in warm if not f.done()])
     drain()
     prog.show(force=True)
 
 
 __all__ = ["PRESETS", "preset", "plan_sweep", "run_sweep", "run_case", "Plan", "Case", "read_manifest",
            "is_sweep_dir", "dataset_status", "case_name", "dimension_names", "parse_vary", "split_values",
-           "default_workers", "local_cluster", "MANIFEST"]
+           "default_workers", "local_cluster", "warm_up", "MANIFEST"]

@@ -31,7 +31,7 @@ def cmd_run(args):
         return 2
     try:
         run_scene_file(path, args.output, overrides=args.set, threads=args.threads,
-                       progress=not args.quiet)
+                       progress=not args.quiet, from_checkpoint=args.from_checkpoint)
     except SceneError as exc:
         print(f"grainlab run: invalid scene: {exc}", file=sys.stderr)
         return 2
@@ -45,8 +45,11 @@ def cmd_run(args):
 
 
 def cmd_verify(args):
-    from dem_core.verification import run_verification
+    from dem_core.verification import closure_convergence, run_verification
 
+    if args.closure:
+        closure_convergence(args.closure, overrides=args.set, out=sys.stdout)
+        return 0
     ok = run_verification(courant=args.courant, quick=args.quick, out=sys.stdout)
     return 0 if ok else 1
 
@@ -62,11 +65,16 @@ def main(argv=None):
                    help="override a scene value, e.g. --set simulation.courant=0.1 (repeatable)")
     p.add_argument("--threads", type=int, default=None, help="threads (default: the scene's)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--from", dest="from_checkpoint", default=None, metavar="DATASET",
+                   help="shear-box scenes: start shearing from the sample prepared in DATASET")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("verify", help="run the particle-level benchmark suite (Chung & Ooi 2011) and print a table")
     p.add_argument("--courant", type=float, default=None, help="Courant number (default: the suite's)")
     p.add_argument("--quick", action="store_true", help="fewer impact angles and speeds")
+    p.add_argument("--closure", nargs="?", const="pour", default=None, metavar="SCENE",
+                   help="instead: the energy-closure residual of SCENE (default pour) at C = 0.1, 0.05, 0.025 and its order")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scene overrides for --closure")
     p.set_defaults(func=cmd_verify)
 
     # command groups living in their own modules: each has register(subparsers)

@@ -125,3 +125,13 @@ def test_watchdog_names_step_and_particles():
                      velocity=[[0.0, 0, 0], [-50.0, 0, 0]], gravity=(0, 0, 0), max_speed=10.0)
     with pytest.raises(SimulationError, match=r"velocity runaway at step \d+ .*particle 1 moves at"):
         sim.advance(10)
+
+
+def test_pour_closure_order_command_reports_second_order():
+    """The closure-order table (grainlab verify --closure) on a shortened pour."""
+    from dem_core.verification import closure_convergence
+
+    rows = closure_convergence("pour", courants=(0.2, 0.1),
+                               overrides=["simulation.duration=0.04", "particles.generate.count=300"])
+    assert rows[1]["order"] > 1.5
+    assert rows[1]["residual_over_dissipation"] < 1e-3
