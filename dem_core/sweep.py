@@ -40,7 +40,6 @@ sweep runs. Nothing here plots; ``postprocess.sweep_report`` reads a sweep folde
 """
 from __future__ import annotations
 
-import copy
 import datetime as _dt
 import hashlib
 import itertools
@@ -146,6 +145,17 @@ def split_values(text: str) -> list:
         cur.append(ch)
     out.append("".join(cur).strip())
     return out
+
+
+def tomllib_loads(text: str) -> dict:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"not valid TOML: {exc}") from None
 
 
 def parse_value(raw: str):
@@ -309,6 +319,12 @@ def plan_sweep(scene, vary, *, zip=False, overrides=(), force_prepare=False, pre
         combos = list(itertools.product(*lists))
     dims = dimension_names(keys)
     base = [o for o in overrides if o.split("=", 1)[0].strip() not in keys]
+    from .scene import apply_overrides
+
+    with open(path, "rb") as fh:
+        kind = apply_overrides(tomllib_loads(fh.read().decode()), base).get("scene", {}).get("kind", "generic")
+    if kind != "shear_box":
+        raise SceneError(f"{path}: a sweep runs shear-box scenes (scene.kind = 'shear_box'); this one is {kind!r}")
     cases, seen = [], {}
     for i, combo in enumerate(combos):
         vals = {k: parse_value(r) for k, r in builtins.zip(keys, combo)}
@@ -443,10 +459,15 @@ def run_case(spec: dict) -> dict:
     _announce("start", spec)
     host = f"{os.uname().nodename}:{os.getpid()}"
     fh = open(spec["log"], "w") if spec.get("log") else None
+    marks = {}
 
     def log(*args):
+        text = " ".join(str(a) for a in args)
+        now = _time.perf_counter() - t0
+        if text.startswith("shearing at") and "shear" not in marks:
+            marks["shear"] = now        # the shear phase starts (see ShearBox.shear)
         if fh is not None:
-            print(*args, file=fh, flush=True)
+            print(f"[{now:9.1f} s] {text}", file=fh, flush=True)
 
     result = {"name": spec["name"], "started": started, "process": host, "worker": _worker_address()}
     try:
@@ -468,6 +489,8 @@ def run_case(spec: dict) -> dict:
             fh.close()
     result["finished"] = _time.time()
     result["wall_seconds"] = _time.perf_counter() - t0
+    if "shear" in marks and result.get("status") == "complete":
+        result["shear_seconds"] = result["wall_seconds"] - marks["shear"]
     return result
 
 
@@ -545,7 +568,8 @@ class _Manifest:
                 "name": c.name, "index": c.index, "values": c.values, "overrides": c.overrides,
                 "output": c.output, "log": c.name + ".log", "preparation_key": c.preparation_key,
                 "prepares": c.prepares, "seeded_from": c.seed, "status": "pending", "error": None,
-                "wall_seconds": None, "started": None, "finished": None, "worker": None, "process": None,
+                "wall_seconds": None, "shear_seconds": None, "started": None, "finished": None,
+                "worker": None, "process": None,
                 "attempts": int(old.get(c.name, {}).get("attempts", 0) or 0), "reused": False,
                 "summary": {},
             } for c in plan.cases],
@@ -606,11 +630,12 @@ class _Progress:
     """A periodic status line: cases done, running, failed, waiting, elapsed time and ETA.
 
     The ETA sums, over the cases not finished, the mean wall time of the finished cases of the
-    same role (preparing or seeded; the other role's mean, or the elapsed time, when none has
-    finished yet), less what the running ones have already spent, and divides by the slots.
+    same role (preparing or seeded; before a seeded case has finished, the shear-phase time of
+    the prepared ones; unknown, "?", before any case has finished), less what the running ones have already spent,
+    and divides by the worker slots (it ignores that seeded cases wait for their preparation).
     """
 
-    def __init__(self, manifest, slots, out=sys.stderr, interval=10.0, enabled=True):
+    def __init__(self, manifest, slots, out, interval=10.0, enabled=True):
         self.m, self.slots, self.out, self.interval, self.enabled = manifest, max(1, slots), out, interval, enabled
         self.t0 = _time.time()
         self.last_line, self.last_time = None, 0.0
@@ -622,6 +647,9 @@ class _Progress:
             if c["status"] == "complete" and not c["reused"] and c["wall_seconds"]:
                 done[bool(c["prepares"])].append(c["wall_seconds"])
         mean = {k: (sum(v) / len(v) if v else None) for k, v in done.items()}
+        if mean[False] is None:   # no seeded case yet: a seeded case costs a prepared case's shearing
+            sh = [c["shear_seconds"] for c in cases if c.get("shear_seconds") and c["prepares"] and not c["reused"]]
+            mean[False] = sum(sh) / len(sh) if sh else None
         now, left = _time.time(), 0.0
         for c in cases:
             if c["status"] not in ("pending", "running"):
@@ -655,7 +683,7 @@ class _Progress:
 
 # --------------------------------------------------------------------------------- the sweep
 def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, threads_per_case=1,
-              force=False, runner=None, progress=True, out=sys.stderr, interval=10.0,
+              force=False, runner=None, progress=True, out=None, interval=10.0,
               command=None, warm_up=True) -> dict:
     """Run (or resume) the sweep ``plan`` into the folder ``outdir``; returns the manifest.
 
@@ -669,7 +697,8 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
     force : redo every case, complete or not
     runner : the task function (default ``run_case``); a test hook (it must accept and return
         what ``run_case`` does and be importable or picklable on the workers)
-    progress : print a status line to ``out`` when a case starts or ends and every ``interval`` s
+    progress : print a status line to ``out`` (default stderr) when a case starts or ends and
+        every ``interval`` s
     warm_up : while the preparing cases run, let every worker compile the kernels of the cases
         that wait for them (``warm_up``)
     """
@@ -678,6 +707,7 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
     outdir = os.path.abspath(os.fspath(outdir))
     os.makedirs(outdir, exist_ok=True)
     runner = runner or run_case
+    out = out if out is not None else sys.stderr
     t_start = _time.time()
     meta = {"command": command, "threads_per_case": int(threads_per_case), "started": _iso(t_start),
             "scheduler": scheduler or ("client" if client is not None else "LocalCluster")}
@@ -695,6 +725,7 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
                 summ = _clean(_summary_of(path))
                 man.update(c.name, status="complete", reused=True, error=None,
                            wall_seconds=prev.get("wall_seconds") or summ.get("wall_seconds"),
+                           shear_seconds=prev.get("shear_seconds"),
                            started=prev.get("started"), finished=prev.get("finished"),
                            worker=prev.get("worker"), process=prev.get("process"),
                            summary=prev.get("summary") or summ)
@@ -831,7 +862,7 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_
             rec = man.by_name[c.name]
             upd = {"status": res.get("status", "failed"), "error": res.get("error"),
                    "finished": _iso(res.get("finished")), "wall_seconds": res.get("wall_seconds"),
-                   "summary": res.get("summary", {})}
+                   "shear_seconds": res.get("shear_seconds"), "summary": res.get("summary", {})}
             if res.get("traceback"):
                 upd["traceback"] = res["traceback"]
             else:
@@ -843,6 +874,10 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_
                     upd[k] = res[k]
             man.update(c.name, **upd)
             man.t_started.pop(c.name, None)
+            if warm and c.name in waiting:
+                # the dependents go now: a warm-up not yet started would only delay them
+                client.cancel([f for f in warm if not f.done()])
+                warm = []
             if upd["status"] == "complete":
                 for d in waiting.pop(c.name, []):
                     submit(d)
@@ -857,6 +892,11 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_
     if warm:
         client.cancel([f for f in warm if not f.done()])
     drain()
+    if topic is not None:
+        try:
+            client.unsubscribe_topic(topic)
+        except Exception:  # noqa: BLE001 - the client may be closing
+            pass
     prog.show(force=True)
 
 

@@ -31,7 +31,35 @@ def _missing(paths):
     return bad
 
 
+def _sweep_folder(args):
+    """The sweep folder named by ``args.runs`` (one directory holding ``sweep.json``), else None."""
+    if len(args.runs) != 1 or not os.path.isdir(args.runs[0]):
+        return None
+    from dem_core.sweep import MANIFEST
+
+    if not os.path.isfile(os.path.join(args.runs[0], MANIFEST)):
+        return None
+    return args.runs[0]
+
+
 def cmd_report(args):
+    dirs = [p for p in args.runs if os.path.isdir(p)]
+    if dirs:
+        folder = _sweep_folder(args)
+        if folder is None:
+            print("grainlab report: a folder must be one sweep folder (holding sweep.json, written by "
+                  f"grainlab sweep), given alone: {', '.join(dirs)}", file=sys.stderr)
+            return 2
+        from postprocess.sweep_report import make_sweep_report
+
+        try:
+            path = make_sweep_report(folder, args.output, command=_command_line(args), tolerance=args.tolerance,
+                                     dpi=args.dpi)
+        except ValueError as exc:
+            print(f"grainlab report: {exc}", file=sys.stderr)
+            return 2
+        print(f"report: {path}")
+        return 0
     if _missing(args.runs):
         return 2
     from postprocess.report import make_report
@@ -59,7 +87,9 @@ def cmd_vtk(args):
 
 def register(sub):
     p = sub.add_parser("report", help="Markdown + PNG report of one or several runs (energy closure, maps, forces)")
-    p.add_argument("runs", nargs="+", metavar="RUN.nc", help="dataset(s) written by grainlab run; several are overlaid")
+    p.add_argument("runs", nargs="+", metavar="RUN.nc",
+                   help="dataset(s) written by grainlab run; several are overlaid; or one sweep folder "
+                        "(grainlab sweep -o DIR): every case overlaid, with a summary table")
     p.add_argument("-o", "--output", default="report", help="output folder (default report/); the report is README.md")
     p.add_argument("--frame", type=int, default=-1, help="frame of the energy maps of a non-shear run (default last)")
     p.add_argument("--tolerance", type=float, default=1e-3, help="closure tolerance of the verdict (default 1e-3)")
