@@ -8,7 +8,8 @@ factory never are (Numba keys its cache by qualified name and line, so the speci
 one factory would collide). Numba invalidates a cached function only when *its own* source
 file changes, not when a kernel it calls (and inlines) changes in another file, so a stale
 cache could silently run old physics. grainlab therefore keeps its cache in a directory keyed by
-a hash of every ``dem_core`` source file and the Numba version: any edit starts a fresh cache.
+a hash of every ``dem_core`` source file that uses Numba (and of the Numba version): any edit of
+a kernel module starts a fresh cache; editing the drivers (scenes, output, sweeps) does not.
 The directory is ``$GRAINLAB_CACHE_DIR`` or ``~/.cache/grainlab`` (``$XDG_CACHE_HOME``); a
 ``NUMBA_CACHE_DIR`` set by the user is respected as it is. ``GRAINLAB_NO_CACHE=1`` disables
 caching.
@@ -28,9 +29,12 @@ def _source_hash() -> str:
         for name in sorted(files):
             if name.endswith(".py"):
                 path = os.path.join(root, name)
-                h.update(os.path.relpath(path, here).encode())
                 with open(path, "rb") as fh:
-                    h.update(fh.read())
+                    text = fh.read()
+                if b"numba" not in text:
+                    continue
+                h.update(os.path.relpath(path, here).encode())
+                h.update(text)
     import numba
 
     h.update(numba.__version__.encode())

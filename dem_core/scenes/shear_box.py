@@ -493,6 +493,9 @@ def analyse(path_or_ds, residual_fraction=0.2):
     target = float(ds.attrs["normal_stress_target"])
     f_st, f_sb = s["shear_force_upper"].values, s["shear_force_lower"].values
     peak_force = np.nanmax(np.abs(f_sb))
+    # Formula 5 balance in quasi-static shearing: the start-up (the frame accelerating from
+    # rest, the first 2 % of the displacement) is a real momentum change, F_st - F_sb = dPx/dt
+    steady = u >= 0.02 * np.nanmax(u)
     # closure over the shear phase (relative to the work done on the particles by the walls)
     from ..ledger import DISSIPATION, MODEL, STATE
 
@@ -510,7 +513,9 @@ def analyse(path_or_ds, residual_fraction=0.2):
         "residual_stress_ratio": float(np.nanmean(ratio[tail])),
         "final_vertical_strain": float(ev[-1]),
         "servo_max_deviation": float(np.nanmax(np.abs(sigma - target)) / target),
-        "formula5_max_mismatch": float(np.nanmax(np.abs(f_st - f_sb)) / peak_force) if peak_force > 0 else math.nan,
+        "formula5_max_mismatch": (float(np.nanmax(np.abs(f_st - f_sb)[steady])) / peak_force
+                                  if peak_force > 0 and steady.any() else math.nan),
+        "formula5_startup_mismatch": float(np.nanmax(np.abs(f_st - f_sb)) / peak_force) if peak_force > 0 else math.nan,
         "shear_work": work, "shear_dissipation": d_diss,
         "shear_closure_residual": residual,
         "shear_closure_relative_to_work": abs(residual) / abs(work) if work else math.nan,
