@@ -601,7 +601,9 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
             writer.sample("consolidation", box.extra(sim))
             writer.frame("consolidation")
         writer.set_attrs(**shear_attrs(box))
+        t_shear = _time.perf_counter()
         box.shear(writer, progress)
+        box.results["shear_seconds"] = _time.perf_counter() - t_shear
     except KeyboardInterrupt:
         status = f"interrupted at step {box.sim.step} (phase {box.phase})"
         raise
