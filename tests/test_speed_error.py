@@ -1,0 +1,25 @@
+"""The speed-against-error study on a tiny shear box (two Courant numbers, one model)."""
+import json
+import os
+
+from test_sweep import TINY  # the sweep tests' tiny shear scene
+
+
+def test_speed_vs_error_study_writes_table_plot_and_recommendation(tmp_path):
+    from dem_core.speed_error import run
+
+    out = str(tmp_path / "sve")
+    rows = run(out, scene="demo", courants=(0.5, 0.25), models=("mindlin",), overrides=TINY,
+               workers=1, progress=False, out=open(os.devnull, "w"))
+    assert [r["courant"] for r in rows] == [0.5, 0.25]
+    ref = [r for r in rows if r["reference"]]
+    assert len(ref) == 1 and ref[0]["courant"] == 0.25 and ref[0]["tau_error"] == 0.0
+    coarse = [r for r in rows if not r["reference"]][0]
+    assert coarse["tau_error"] > 0 and coarse["closure"] > 0 and coarse["shear_seconds"] > 0
+    # the closure residual (the integration error) falls with the time step
+    assert ref[0]["closure"] < coarse["closure"]
+    for name in ("README.md", "speed_vs_error.png", "speed_vs_error.json"):
+        assert os.path.getsize(os.path.join(out, name)) > 100
+    data = json.load(open(os.path.join(out, "speed_vs_error.json")))
+    assert "mindlin" in data["recommendation"]
+    assert "grainlab bench --speed-vs-error" in open(os.path.join(out, "README.md")).read()
