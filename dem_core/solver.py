@@ -355,6 +355,8 @@ class Simulation:
             pw = self.table[np.ix_(pm_set, wm_set)] if wm_set else np.zeros((1, 1, self.table.shape[2]))
         pp_t = tangential if np.any(pp[..., P_MU] > 0) else "none"
         damping = bool(np.any(pp[..., [P_DN, P_DT]] > 0) or np.any(pw[..., [P_DN, P_DT]] > 0))
+        t_damping = bool(np.any((pp[..., P_MU] > 0) & (pp[..., P_DT] > 0))
+                         or np.any((pw[..., P_MU] > 0) & (pw[..., P_DT] > 0)))
         rolling = bool(np.any(pp[..., P_MUR] > 0) or np.any(pw[..., P_MUR] > 0))
         threads = int(threads)
         if threads < 1:
@@ -363,6 +365,7 @@ class Simulation:
         numba.set_num_threads(threads)
         self.threads = threads
         self.spec = ContactSpec(tangential=pp_t, wall_tangential=wall_tangential, damping=damping,
+                                tangential_damping=t_damping,
                                 rolling=rolling, ledger=bool(ledger),
                                 particle_energy=bool(ledger and particle_energy),
                                 parallel=threads > 1)

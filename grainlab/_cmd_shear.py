@@ -5,14 +5,20 @@ import os
 import sys
 
 
-def run_scene_file(path, output, overrides=(), threads=None, progress=True, report_dir=None):
-    """Run a scene file of any kind; shear-box scenes run their whole protocol."""
-    from dem_core import Scene, run
+def run_scene_file(path, output, overrides=(), threads=None, progress=True, from_checkpoint=None):
+    """Run a scene file of any kind; shear-box scenes run their whole protocol.
+
+    ``from_checkpoint``: a shear-box dataset whose prepared sample seeds this run.
+    """
+    from dem_core import Scene, SceneError, run
     from dem_core.scenes.shear_box import run_shear_test
 
     scene = Scene.from_toml(path, overrides=overrides)
     if scene.kind == "shear_box":
-        return run_shear_test(scene, output, progress=progress, threads=threads)
+        return run_shear_test(scene, output, progress=progress, threads=threads,
+                              from_checkpoint=from_checkpoint)
+    if from_checkpoint is not None:
+        raise SceneError("--from works with shear-box scenes only")
     return run(scene, output, progress=progress, threads=threads)
 
 

@@ -76,7 +76,8 @@ def test_courant_one_under_one_megapascal(tmp_path):
     from test_shear_box import DEMO, SMALL
 
     path = str(tmp_path / "hard.nc")
-    over = SMALL + ["protocol.normal_stress=1.0e6", "simulation.courant=1.0",
+    over = SMALL + ["sample.count=250", "shear_box.length=0.013", "shear_box.width=0.013",
+                    "protocol.normal_stress=1.0e6", "simulation.courant=1.0",
                     "protocol.target_displacement=0.0003"]
     try:
         s = run_shear_test(Scene.from_toml(DEMO, overrides=over), path, progress=False, log=lambda *a: None)

@@ -68,6 +68,7 @@ class ContactSpec:
     tangential : model between spheres, "none" | "coulomb" | "mindlin"
     wall_tangential : model between spheres and walls ("none" when no wall has friction)
     damping : any viscous damping (normal or tangential) in the scene
+    tangential_damping : any pair with friction has a tangential dashpot (Dt > 0)
     rolling : rolling friction present
     ledger : accumulate the per-step work increments
     particle_energy : accumulate per-particle dissipation shares (spatial energy maps)
@@ -77,6 +78,7 @@ class ContactSpec:
     tangential: str = "mindlin"
     wall_tangential: str = "mindlin"
     damping: bool = True
+    tangential_damping: bool = True
     rolling: bool = False
     ledger: bool = True
     particle_energy: bool = True
@@ -100,9 +102,16 @@ class ContactSpec:
             names.append("tangential_spring_force")
             if self.ledger:
                 names.append("tangential_spring_energy")
-        if self.ledger:
-            names += ["previous_normal", "previous_normal_damping", "previous_tangential",
-                      "previous_sliding"]
+        coulomb = "coulomb" in (self.tangential, self.wall_tangential)
+        tangential = self.tangential != "none" or self.wall_tangential != "none"
+        if self.ledger and (self.damping or tangential):
+            names.append("previous_normal")
+        if self.ledger and self.damping:
+            names.append("previous_normal_damping")
+        if self.ledger and (coulomb or (self.mindlin and self.damping and self.tangential_damping)):
+            names.append("previous_tangential")
+        if self.ledger and coulomb:
+            names.append("previous_sliding")
         out, col = {}, 0
         for name in names:
             size = HISTORY_SLOTS[name][0]
@@ -123,7 +132,8 @@ class ContactSpec:
 
     def canonical(self) -> str:
         parts = ["normal=hertz",
-                 f"damping={'viscous' if self.damping else 'none'}",
+                 f"damping={'viscous' if self.damping else 'none'}"
+                 + ("" if self.tangential_damping or not self.damping else "(normal only)"),
                  f"tangential={self.tangential}",
                  f"wall_tangential={self.wall_tangential}",
                  f"rolling={'constant_torque' if self.rolling else 'none'}",
@@ -133,11 +143,13 @@ class ContactSpec:
 
 
 @lru_cache(maxsize=None)
-def _make_interaction(tangential: str, damping: bool):
+def _make_interaction(tangential: str, damping: bool, tangential_damping: bool = True):
     """One contact's force law and its work increments, specialised on its model choices."""
     MINDLIN = tangential == "mindlin"
     COULOMB = tangential == "coulomb"
     DAMPING = damping
+    # the Coulomb-only force needs its dashpot (the solver makes Dt > 0 for it)
+    TDAMP = damping and (tangential_damping or COULOMB)
 
     @njit(fastmath=FASTMATH, inline="always")
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
@@ -178,7 +190,7 @@ def _make_interaction(tangential: str, damping: bool):
             vtpy = vpy - vn_p * ny
             vtpz = vpz - vn_p * nz
             ct = 0.0
-            if DAMPING:
+            if TDAMP:
                 ct = viscous_coefficient(dtf, m_eff, e_eff, sqrt_ro)
             cap = mu * fn_el
             if MINDLIN:
@@ -201,9 +213,10 @@ def _make_interaction(tangential: str, damping: bool):
                 nsx, nsy, nsz, slip_work, sliding = mindlin_update(
                     ox, oy, oz, mindlin_stiffness(math.sqrt(r_eff * overlap_mid), g_eff),
                     dux, duy, duz, cap)
-                fdx = -ct * vtpx
-                fdy = -ct * vtpy
-                fdz = -ct * vtpz
+                if TDAMP:
+                    fdx = -ct * vtpx
+                    fdy = -ct * vtpy
+                    fdz = -ct * vtpz
                 ftx = nsx + fdx
                 fty = nsy + fdy
                 ftz = nsz + fdz
@@ -265,8 +278,8 @@ def build_contact_pass(spec: ContactSpec):
     accumulating into its own force arrays, so the pass runs in parallel without races and a
     run is bitwise reproducible for a given number of chunks.
     """
-    pp, pp_inc = _make_interaction(spec.tangential, spec.damping)
-    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping)
+    pp, pp_inc = _make_interaction(spec.tangential, spec.damping, spec.tangential_damping)
+    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping, spec.tangential_damping)
     lay = spec.layout()
     PP_HIST = spec.tangential == "mindlin"
     PW_HIST = spec.wall_tangential == "mindlin"
@@ -282,7 +295,44 @@ def build_contact_pass(spec: ContactSpec):
     H_FDN = lay.get("previous_normal_damping", (0, 0))[0]
     H_FD = lay.get("previous_tangential", (0, 0))[0]
     H_SL = lay.get("previous_sliding", (0, 0))[0]
+    HAS_N = "previous_normal" in lay
+    HAS_FDN = "previous_normal_damping" in lay
+    HAS_FD = "previous_tangential" in lay
+    HAS_SL = "previous_sliding" in lay
     WIDTH = spec.history_width
+
+    @njit(fastmath=FASTMATH, inline="always")
+    def prev_row(h, p):
+        """The previous step's applied forces of a contact (zero for slots the spec lacks)."""
+        pnx = pny = pnz = pfdn = pfdx = pfdy = pfdz = psl = 0.0
+        if HAS_N:
+            pnx = h[p, H_N]
+            pny = h[p, H_N + 1]
+            pnz = h[p, H_N + 2]
+        if HAS_FDN:
+            pfdn = h[p, H_FDN]
+        if HAS_FD:
+            pfdx = h[p, H_FD]
+            pfdy = h[p, H_FD + 1]
+            pfdz = h[p, H_FD + 2]
+        if HAS_SL:
+            psl = h[p, H_SL]
+        return pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl
+
+    @njit(fastmath=FASTMATH, inline="always")
+    def store_row(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding):
+        if HAS_N:
+            h[p, H_N] = nx
+            h[p, H_N + 1] = ny
+            h[p, H_N + 2] = nz
+        if HAS_FDN:
+            h[p, H_FDN] = fdn
+        if HAS_FD:
+            h[p, H_FD] = fdx
+            h[p, H_FD + 1] = fdy
+            h[p, H_FD + 2] = fdz
+        if HAS_SL:
+            h[p, H_SL] = 1.0 if sliding else 0.0
 
     @njit(parallel=spec.parallel, fastmath=FASTMATH)
     def contact_pass(position, velocity, velocity_pred, spin, spin_pred, radius, mass, material,
@@ -342,9 +392,7 @@ def build_contact_pass(spec: ContactSpec):
                                 if LEDGER:
                                     # the contact ended during this step: the second half of
                                     # the trapezoid of its last forces, then release its spring
-                                    pnx = hist[p, H_N]
-                                    pny = hist[p, H_N + 1]
-                                    pnz = hist[p, H_N + 2]
+                                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
                                     ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
                                     bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
                                     dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
@@ -360,8 +408,7 @@ def build_contact_pass(spec: ContactSpec):
                                         psz = hist[p, H_FT + 2]
                                         e_old = hist[p, H_ET]
                                     d_nd, d_td, d_fr, d_se = pp_inc(
-                                        pnx, pny, pnz, hist[p, H_FDN], hist[p, H_FD], hist[p, H_FD + 1],
-                                        hist[p, H_FD + 2], hist[p, H_SL], psx, psy, psz, dox, doy, doz,
+                                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                                         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
                                         0.0, 0.0, 0.0, 0.0)
                                     released = e_old + d_se
@@ -417,27 +464,17 @@ def build_contact_pass(spec: ContactSpec):
                                    table[mi, mj, P_DT], dsx, dsy, dsz, vpx, vpy, vpz,
                                    psx, psy, psz)
                     if LEDGER:
-                        pnx = hist[p, H_N]
-                        pny = hist[p, H_N + 1]
-                        pnz = hist[p, H_N + 2]
+                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
                         ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
                         bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
                         dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
                         doy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
                         doz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
                         d_nd, d_td, d_fr, d_se = pp_inc(
-                            pnx, pny, pnz, hist[p, H_FDN], hist[p, H_FD], hist[p, H_FD + 1],
-                            hist[p, H_FD + 2], hist[p, H_SL], psx, psy, psz, dox, doy, doz,
+                            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                             nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
                             dsx, dsy, dsz, slip_work)
-                        hist[p, H_N] = nx
-                        hist[p, H_N + 1] = ny
-                        hist[p, H_N + 2] = nz
-                        hist[p, H_FDN] = fdn
-                        hist[p, H_FD] = fdx
-                        hist[p, H_FD + 1] = fdy
-                        hist[p, H_FD + 2] = fdz
-                        hist[p, H_SL] = 1.0 if sliding else 0.0
+                        store_row(hist, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
                         if PP_HIST:
                             hist[p, H_ET] += d_se
                         l_nd += d_nd
@@ -519,9 +556,7 @@ def build_contact_pass(spec: ContactSpec):
                     if TRACK:
                         if wtouch[q]:
                             if LEDGER:
-                                pnx = whist[q, H_N]
-                                pny = whist[q, H_N + 1]
-                                pnz = whist[q, H_N + 2]
+                                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
                                 ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
                                 dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
                                 doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
@@ -536,8 +571,7 @@ def build_contact_pass(spec: ContactSpec):
                                     psz = whist[q, H_FT + 2]
                                     e_old = whist[q, H_ET]
                                 d_nd, d_td, d_fr, d_se = pw_inc(
-                                    pnx, pny, pnz, whist[q, H_FDN], whist[q, H_FD], whist[q, H_FD + 1],
-                                    whist[q, H_FD + 2], whist[q, H_SL], psx, psy, psz, dox, doy, doz,
+                                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
                                     0.0, 0.0, 0.0, 0.0)
                                 released = e_old + d_se
@@ -589,26 +623,16 @@ def build_contact_pass(spec: ContactSpec):
                                table[mi, mw, P_G], table[mi, mw, P_MU], table[mi, mw, P_DN],
                                table[mi, mw, P_DT], dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
                 if LEDGER:
-                    pnx = whist[q, H_N]
-                    pny = whist[q, H_N + 1]
-                    pnz = whist[q, H_N + 2]
+                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
                     ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
                     dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
                     doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
                     doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
                     d_nd, d_td, d_fr, d_se = pw_inc(
-                        pnx, pny, pnz, whist[q, H_FDN], whist[q, H_FD], whist[q, H_FD + 1],
-                        whist[q, H_FD + 2], whist[q, H_SL], psx, psy, psz, dox, doy, doz,
+                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                         nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
                         dsx, dsy, dsz, slip_work)
-                    whist[q, H_N] = nx
-                    whist[q, H_N + 1] = ny
-                    whist[q, H_N + 2] = nz
-                    whist[q, H_FDN] = fdn
-                    whist[q, H_FD] = fdx
-                    whist[q, H_FD + 1] = fdy
-                    whist[q, H_FD + 2] = fdz
-                    whist[q, H_SL] = 1.0 if sliding else 0.0
+                    store_row(whist, q, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
                     if PW_HIST:
                         whist[q, H_ET] += d_se
                     l_nd += d_nd
