@@ -93,11 +93,13 @@ class Protocol:
     output: bool = True        # time RunWriter.sample / frame (1-thread, ledger-on simulation)
     sample_repeats: int = 64
     # quiet windows: a round (every configuration once) during which other processes kept more
-    # than ``max_other_load`` CPUs busy is discarded and run again after waiting for a quiet
-    # machine, up to ``max_retries`` times per round and ``max_wait_total`` s of waiting per state
+    # CPUs busy than the machine can spare beside this worker's threads (at least
+    # ``max_other_load``) is discarded and run again after waiting for the CPUs to clear, up to
+    # ``max_retries`` times per round and ``max_wait_total`` s of waiting per worker
     max_other_load: float = 0.3
-    max_retries: int = 2
-    max_wait_total: float = 180.0
+    max_retries: int = 4
+    max_wait_total: float = 0.0
+    abort_when_busy: bool = False   # give up a worker whose round stays disturbed (MachineBusy)
 
 
 @dataclass
@@ -145,23 +147,55 @@ def load_state(path: str) -> dict:
             "box": (float(side), float(side), float(lid)), "tiles": (1, 1)}
 
 
-def tile_state(state: dict, nx: int, ny: int) -> dict:
-    """The packing repeated nx x ny times in x and y (shifted by the box size), box enlarged.
+TILINGS = ("mirror", "shift")
 
-    Returns a new state dict with ``seam_overlaps`` (image pairs closer than R_i + R_j across an
-    interior seam; 0 means the tiling created no contact that the packing did not have).
+
+def tile_state(state: dict, nx: int, ny: int, method: str = "mirror") -> dict:
+    """The packing repeated nx x ny times in x and y, the box enlarged to (nx Lx, ny Ly, H).
+
+    ``method="shift"``: tile (kx, ky) is the packing shifted by (kx Lx, ky Ly, 0) (periodic
+    images). The interior seams become free faces: the side-wall contacts vanish and, since the
+    settled packing leans on its side walls, each tile relaxes laterally during the run.
+    ``method="mirror"``: tile (kx, ky) is also shifted by (kx Lx, ky Ly, 0), but reflected in x
+    when kx is odd and in y when ky is odd (positions, velocities, and spins as axial vectors),
+    so each seam is a mirror plane: a sphere that touched a side wall now touches its own image,
+    and the lateral confinement of the packing is kept. Velocities and spins are copied.
+
+    The result carries ``seam_contacts``: image pairs closer than R_i + R_j across an interior
+    seam (none for "shift"; for "mirror", the mirrored side-wall contacts).
     """
+    if method not in TILINGS:
+        raise ValueError(f"tiling {method!r}: expected one of {TILINGS}")
     lx, ly, lz = state["box"]
-    shifts = np.array([(kx * lx, ky * ly, 0.0) for kx in range(nx) for ky in range(ny)])
-    reps = shifts.shape[0]
-    pos = (state["position"][None, :, :] + shifts[:, None, :]).reshape(-1, 3)
-    out = {"name": f"{state['name']}_x{nx}x{ny}", "source": state["source"],
-           "position": np.ascontiguousarray(pos),
+    pos, vel, spin = [], [], []
+    for kx in range(nx):
+        for ky in range(ny):
+            p = state["position"].copy()
+            v = state["velocity"].copy()
+            w = state["spin"].copy()
+            if method == "mirror" and kx % 2:          # reflect x: polar -x, axial (x, -y, -z)
+                p[:, 0] = lx - p[:, 0]
+                v[:, 0] *= -1.0
+                w[:, 1] *= -1.0
+                w[:, 2] *= -1.0
+            if method == "mirror" and ky % 2:          # reflect y: polar -y, axial (-x, y, -z)
+                p[:, 1] = ly - p[:, 1]
+                v[:, 1] *= -1.0
+                w[:, 0] *= -1.0
+                w[:, 2] *= -1.0
+            p[:, 0] += kx * lx
+            p[:, 1] += ky * ly
+            pos.append(p)
+            vel.append(v)
+            spin.append(w)
+    reps = nx * ny
+    out = {"name": f"{state['name']}_{method}{nx}x{ny}", "source": state["source"],
+           "position": np.ascontiguousarray(np.concatenate(pos)),
            "radius": np.tile(state["radius"], reps),
-           "velocity": np.tile(state["velocity"], (reps, 1)),
-           "spin": np.tile(state["spin"], (reps, 1)),
-           "box": (nx * lx, ny * ly, lz), "tiles": (nx, ny)}
-    out["seam_overlaps"] = seam_overlaps(out, lx, ly)
+           "velocity": np.ascontiguousarray(np.concatenate(vel)),
+           "spin": np.ascontiguousarray(np.concatenate(spin)),
+           "box": (nx * lx, ny * ly, lz), "tiles": (nx, ny), "tiling": method}
+    out["seam_contacts"] = seam_overlaps(out, lx, ly)
     return out
 
 
@@ -353,22 +387,31 @@ def wait_quiet(max_wait: float, log, threshold: float = 0.15) -> dict:
     return {"waited_seconds": time.perf_counter() - t0, "other_load_cpus": busy}
 
 
+class MachineBusy(RuntimeError):
+    """Other processes kept the CPUs this measurement needs, and the patience is spent."""
+
+
 class _QuietGate:
     """Decides whether a measured round was disturbed by other processes and must be redone."""
 
-    def __init__(self, protocol: Protocol, log):
+    def __init__(self, protocol: Protocol, log, threads: int = 1):
         self.p = protocol
         self.log = log
+        # others may use the CPUs this worker's threads leave free
+        self.allowed = max(protocol.max_other_load, _cpus() - threads + 0.1)
         self.tries = 0
         self.discarded = 0
         self.kept_disturbed = 0
         self.waited = 0.0
 
     def retry(self, busy, what: str, detail: str = "") -> bool:
-        if busy is None or busy <= self.p.max_other_load:
+        if busy is None or busy <= self.allowed:
             self.tries = 0
             return False
         if self.tries >= self.p.max_retries or self.waited >= self.p.max_wait_total:
+            if self.p.abort_when_busy:
+                raise MachineBusy(f"{what}: other processes used {busy:.2f} CPUs (more than the "
+                                  f"{self.allowed:.2f} this worker leaves free) and the patience is spent")
             self.log(f"  {what}: other processes used {busy:.2f} CPUs; kept (retries exhausted)")
             self.kept_disturbed += 1
             self.tries = 0
@@ -378,8 +421,15 @@ class _QuietGate:
         self.log(f"  {what}: discarded ({detail}; other processes used {busy:.2f} CPUs), "
                  "waiting for a quiet machine")
         left = max(0.0, self.p.max_wait_total - self.waited)
-        self.waited += wait_quiet(min(60.0, left), self.log)["waited_seconds"]
+        self.waited += wait_quiet(min(60.0, left), self.log, self.allowed)["waited_seconds"]
         return True
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def _loadavg():
@@ -408,6 +458,54 @@ def _stats(values) -> dict:
             "values": [float(v) for v in a]}
 
 
+def _throughput(sims, keys, rotated, runs, protocol, gate, name, n, log):
+    """The timed advance() rounds (every configuration once per round, rotating order)."""
+    r = 0
+    while r < protocol.repeats:
+        one = {}
+        b0, o0 = _machine_busy(), _usage()[0]
+        for k in rotated(r):
+            sim = sims[k]
+            _set_threads(sim)
+            rb = sim.rebuilds
+            u0 = _usage()
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            sim.advance(protocol.steps)
+            dt = time.perf_counter() - t0
+            cpu_main = time.thread_time() - c0
+            u1 = _usage()
+            e = sim.energies()
+            one[k] = (dt, cpu_main, (u1[0] - u0[0]) / dt, (u1[1] - u0[1]) / dt,
+                      (e["contacts"] + e["wall_contacts"]) * protocol.steps / dt, sim.rebuilds - rb)
+        rates = ", ".join(f"{k} {n * protocol.steps / one[k][0] / 1e6:.2f} M" for k in keys)
+        if gate.retry(other_load(b0, o0), f"{name} repeat {r + 1}", rates):
+            continue
+        for k in keys:
+            dt, cpu_main, cw, pre, cs, nrb = one[k]
+            runs[k]["seconds"].append(dt)
+            runs[k]["main_thread_cpu_seconds"].append(cpu_main)
+            runs[k]["cpu_over_wall"].append(cw)
+            runs[k]["preemptions_per_second"].append(pre)
+            runs[k]["contact_steps"].append(cs)
+            runs[k]["rebuilds"] += nrb
+        log(f"  {name} repeat {r + 1}/{protocol.repeats}: {rates}")
+        r += 1
+
+
+def _not_measured(state, n, keys, reason, log, gate, others=None) -> dict:
+    log(f"  {state['name']}: not measured: {reason}")
+    return {"name": state["name"], "source": state["source"], "particles": n,
+            "box": list(state["box"]), "tiles": list(state["tiles"]),
+            "seam_contacts": state.get("seam_contacts", 0), "tiling": state.get("tiling"),
+            "split_error": None, "output": None, "configs": {},
+            "not_measured": {"configs": keys, "reason": reason},
+            "load_average_start": _loadavg(), "load_average_end": _loadavg(),
+            "other_load_cpus": others, "discarded_rounds": gate.discarded,
+            "quiet_wait_seconds": gate.waited, "kept_disturbed_rounds": gate.kept_disturbed,
+            "allowed_other_load_cpus": gate.allowed}
+
+
 def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
     """Build every configuration of one state and measure it (see the module docstring)."""
     import gc
@@ -432,47 +530,32 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
         s = r % len(keys)
         return keys[s:] + keys[:s]
 
+    gate = _QuietGate(protocol, log, max(c.threads for c in configs))
+    b0, o0 = _machine_busy(), _usage()[0]
     for k in keys:
         _set_threads(sims[k])
         sims[k].advance(protocol.warmup)
     start_counts = {k: _contact_counts(sims[k]) for k in keys}
+    try:   # a worker the machine cannot host is given up before its timed runs
+        busy = other_load(b0, o0)
+        if (protocol.abort_when_busy and busy is not None and busy > gate.allowed
+                and protocol.max_wait_total <= 0):
+            raise MachineBusy(f"warm-up: other processes used {busy:.2f} CPUs (more than the "
+                              f"{gate.allowed:.2f} this worker leaves free) and the patience is spent")
+    except MachineBusy as exc:
+        return _not_measured(state, n, keys, str(exc), log, gate)
     # ---------------------------------------------------------------- throughput
     runs = {k: {"seconds": [], "contact_steps": [], "rebuilds": 0, "cpu_over_wall": [],
                 "preemptions_per_second": [], "main_thread_cpu_seconds": []} for k in keys}
     load_start = _loadavg()
     busy0, ours0 = _machine_busy(), _usage()[0]
-    gate = _QuietGate(protocol, log)
-    r = 0
-    while r < protocol.repeats:
-        one = {}
-        b0, o0 = _machine_busy(), _usage()[0]
-        for k in rotated(r):
-            sim = sims[k]
-            _set_threads(sim)
-            rb = sim.rebuilds
-            u0 = _usage()
-            c0 = time.thread_time()
-            t0 = time.perf_counter()
-            sim.advance(protocol.steps)
-            dt = time.perf_counter() - t0
-            cpu_main = time.thread_time() - c0
-            u1 = _usage()
-            e = sim.energies()
-            one[k] = (dt, cpu_main, (u1[0] - u0[0]) / dt, (u1[1] - u0[1]) / dt,
-                      (e["contacts"] + e["wall_contacts"]) * protocol.steps / dt, sim.rebuilds - rb)
-        rates = ", ".join(f"{k} {n * protocol.steps / one[k][0] / 1e6:.2f} M" for k in keys)
-        if gate.retry(other_load(b0, o0), f"{state['name']} repeat {r + 1}", rates):
-            continue
-        for k in keys:
-            dt, cpu_main, cw, pre, cs, nrb = one[k]
-            runs[k]["seconds"].append(dt)
-            runs[k]["main_thread_cpu_seconds"].append(cpu_main)
-            runs[k]["cpu_over_wall"].append(cw)
-            runs[k]["preemptions_per_second"].append(pre)
-            runs[k]["contact_steps"].append(cs)
-            runs[k]["rebuilds"] += nrb
-        log(f"  {state['name']} repeat {r + 1}/{protocol.repeats}: {rates}")
-        r += 1
+    try:
+        _throughput(sims, keys, rotated, runs, protocol, gate, state["name"], n, log)
+    except MachineBusy as exc:
+        return _not_measured(state, n, keys, str(exc), log, gate, other_load(busy0, ours0))
+    end_counts = {k: _contact_counts(sims[k]) for k in keys}
+    others = other_load(busy0, ours0)
+
     end_counts = {k: _contact_counts(sims[k]) for k in keys}
     others = other_load(busy0, ours0)
     # ---------------------------------------------------------------- split
@@ -523,8 +606,10 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
               "load_average_start": load_start, "load_average_end": _loadavg(),
               "other_load_cpus": others, "discarded_rounds": gate.discarded,
               "quiet_wait_seconds": gate.waited, "kept_disturbed_rounds": gate.kept_disturbed,
+              "allowed_other_load_cpus": gate.allowed,
               "box": list(state["box"]), "tiles": list(state["tiles"]),
-              "seam_overlaps": state.get("seam_overlaps", 0), "split_error": split_error,
+              "seam_contacts": state.get("seam_contacts", 0), "tiling": state.get("tiling"),
+              "split_error": split_error,
               "output": output, "configs": {}}
     for cfg in configs:
         k = cfg.key
@@ -666,6 +751,22 @@ def machine_info() -> dict:
     return info
 
 
+def solver_fingerprint() -> str:
+    """A hash of the solver's sources (dem_core/**/*.py except this file): the checkout may be
+    edited while a long benchmark runs, and each worker records the code it ran."""
+    import hashlib
+
+    h = hashlib.sha256()
+    root = os.path.dirname(os.path.abspath(__file__))
+    for d, _dirs, files in sorted(os.walk(root)):
+        for f in sorted(files):
+            if f.endswith(".py") and os.path.join(d, f) != os.path.abspath(__file__):
+                h.update(os.path.relpath(os.path.join(d, f), root).encode())
+                with open(os.path.join(d, f), "rb") as fh:
+                    h.update(fh.read())
+    return h.hexdigest()[:12]
+
+
 def git_state() -> dict:
     def git(*a):
         try:
@@ -685,10 +786,12 @@ def _worker_main(job_path: str, out_path: str) -> int:
     st = load_state(job["state"])
     if job.get("tiles"):
         nx, ny = job["tiles"]
-        st = tile_state(st, nx, ny)
+        st = tile_state(st, nx, ny, job.get("tiling", "mirror"))
     configs = [Config(**c) for c in job["configs"]]
     proto = Protocol(**job["protocol"])
+    fingerprint = solver_fingerprint()
     res = measure_state(st, configs, proto)
+    res["solver_fingerprint"] = fingerprint
     res["dispatch_overhead_seconds"] = _dispatch_overhead()
     import numba
 
@@ -737,6 +840,7 @@ def _run_worker(job: dict, env_extra: dict, log) -> tuple:
 class BenchOptions:
     states: list = field(default_factory=list)        # state files; empty: the reference files
     tiled: list = field(default_factory=lambda: [100000])   # target particle counts by tiling
+    tiling: str = "mirror"                # "mirror" | "shift" (see tile_state)
     threads: list = field(default_factory=lambda: [1, 2])
     ledger: list = field(default_factory=lambda: ["on", "off"])
     particle_energy_split: bool = True    # an extra 1-thread "on-nopp" config on dense_11700
@@ -746,14 +850,15 @@ class BenchOptions:
     large_ledger: list | None = None         # ledger modes for those states (default: ledger)
     out_dir: str | None = None
     in_process: bool = False              # run states in this process (tests)
-    wait_quiet: float = 0.0               # wait up to this long [s] for a quiet machine per state
+    patience: float = 0.0                 # seconds the whole run may spend waiting for quiet windows
     threading_layer: str | None = None    # NUMBA_THREADING_LAYER of the workers (None: Numba's choice)
+    skip_when_busy: bool = False          # leave out workers the machine cannot host once patience is spent
     command: str = "grainlab bench"
 
 
 # keys of a worker's result that describe the state (the rest describes the worker's run)
-_STATE_KEYS = ("name", "source", "particles", "box", "tiles", "seam_overlaps", "split_error",
-               "output", "configs")
+_STATE_KEYS = ("name", "source", "particles", "box", "tiles", "seam_contacts", "tiling",
+               "split_error", "output", "configs")
 
 
 def run_benchmark(opts: BenchOptions, log=None) -> dict:
@@ -782,15 +887,17 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
     for target in opts.tiled:
         n_src = sum(1 for _ in _data_rows(tile_src))
         jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)), "target": int(target)})
-    results = []
+    # plan: per state, one worker per thread count (the ledger modes of one thread count are
+    # interleaved in lockstep; a 1-thread run never shares its process with a thread pool).
+    # All 1-thread workers run first: a busy machine can spare one core more often than two.
+    plans = []
     for job in jobs:
         name = os.path.splitext(os.path.basename(job["state"]))[0]
         n_est = (sum(1 for _ in _data_rows(job["state"])) * (job["tiles"][0] * job["tiles"][1] if job["tiles"] else 1))
         large = n_est > 500000
         proto = opts.large_protocol if (large and opts.large_protocol is not None) else opts.protocol
         modes = opts.large_ledger if (large and opts.large_ledger) else opts.ledger
-        # one worker process per thread count: the ledger modes of one thread count are
-        # interleaved in lockstep; a 1-thread run never shares its process with a thread pool
+        label = name if not job["tiles"] else f"{name}_{opts.tiling}{job['tiles'][0]}x{job['tiles'][1]}"
         groups = []
         for t in opts.threads:
             configs = [Config(t, led) for led in modes]
@@ -798,40 +905,75 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
                     and not job["tiles"] and "on" in modes):
                 configs.append(Config(1, "on-nopp"))
             groups.append((t, configs))
-        log(f"grainlab bench: {name}{' tiled %dx%d' % tuple(job['tiles']) if job['tiles'] else ''} "
-            f"(~{n_est} particles), configs {[c.key for _t, g in groups for c in g]}")
-        merged = None
-        for t, configs in groups:
-            quiet = wait_quiet(opts.wait_quiet, log) if opts.wait_quiet > 0 else None
-            if opts.in_process:
-                st = load_state(job["state"])
-                if job["tiles"]:
-                    st = tile_state(st, *job["tiles"])
-                t0 = time.perf_counter()
-                res = measure_state(st, configs, proto, log)
-                res["dispatch_overhead_seconds"] = _dispatch_overhead()
-                res["threading_layer"] = None
-                res["peak_rss_mib"] = None
-                wall = time.perf_counter() - t0
-            else:
-                job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"],
-                            "configs": [asdict(c) for c in configs], "protocol": asdict(proto)}
-                res, wall = _run_worker(job_full, dict(env, NUMBA_NUM_THREADS=str(t)), log)
-            res["worker_seconds"] = wall
-            res["wait_quiet"] = quiet
-            res["threads"] = t
-            worker = {k: res.pop(k) for k in list(res) if k not in _STATE_KEYS}
-            if merged is None:
-                merged = dict(res, configs={}, workers=[])
-            merged["configs"].update(res["configs"])
-            if merged.get("output") is None:
-                merged["output"] = res.get("output")
-            if res.get("split_error") and not merged.get("split_error"):
-                merged["split_error"] = res["split_error"]
-            merged["workers"].append(worker)
-        merged["protocol"] = asdict(proto)
+        plans.append({"job": job, "name": name, "label": label, "n_est": n_est, "proto": proto,
+                      "groups": groups, "merged": None, "not_measured": []})
+    waited_total = 0.0
+    tasks = sorted(((t, k) for k, pl in enumerate(plans) for t, _c in pl["groups"]), key=lambda x: x[0])
+    for t, k in tasks:
+        pl = plans[k]
+        job, proto = pl["job"], pl["proto"]
+        configs = dict(pl["groups"])[t]
+        log(f"grainlab bench: {pl['label']} (~{pl['n_est']} particles), {t} thread(s): "
+            f"{[c.key for c in configs]}")
+        left = max(0.0, opts.patience - waited_total)
+        allowed = max(proto.max_other_load, _cpus() - t + 0.1)
+        quiet = wait_quiet(min(60.0, left), log, allowed) if (left > 0 or opts.skip_when_busy) else None
+        waited_total += quiet["waited_seconds"] if quiet else 0.0
+        left = max(0.0, opts.patience - waited_total)
+        busy_now = quiet.get("other_load_cpus") if quiet else None
+        if opts.skip_when_busy and left <= 0 and busy_now is not None and busy_now > allowed:
+            reason = (f"other processes used {busy_now:.2f} CPUs (more than the {allowed:.2f} that "
+                      f"{t} thread{'s' if t > 1 else ''} leave free) and the patience is spent")
+            log(f"  not measured: {reason}")
+            pl["not_measured"].append({"threads": t, "configs": [c.key for c in configs], "reason": reason})
+            continue
+        proto_w = Protocol(**dict(asdict(proto), max_wait_total=left, abort_when_busy=opts.skip_when_busy))
+        if opts.in_process:
+            st = load_state(job["state"])
+            if job["tiles"]:
+                st = tile_state(st, *job["tiles"], opts.tiling)
+            t0 = time.perf_counter()
+            res = measure_state(st, configs, proto_w, log)
+            res["dispatch_overhead_seconds"] = _dispatch_overhead()
+            res["threading_layer"] = None
+            res["peak_rss_mib"] = None
+            wall = time.perf_counter() - t0
+        else:
+            job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"], "tiling": opts.tiling,
+                        "configs": [asdict(c) for c in configs], "protocol": asdict(proto_w)}
+            res, wall = _run_worker(job_full, dict(env, NUMBA_NUM_THREADS=str(t)), log)
+        res["worker_seconds"] = wall
+        res["wait_quiet"] = quiet
+        waited_total += res.get("quiet_wait_seconds", 0.0)
+        res["threads"] = t
+        if res.get("not_measured"):
+            pl["not_measured"].append(dict(res.pop("not_measured"), threads=t))
+        worker = {key: res.pop(key) for key in list(res) if key not in _STATE_KEYS}
+        merged = pl["merged"]
+        if merged is None:
+            merged = pl["merged"] = dict(res, configs={}, workers=[])
+        merged["configs"].update(res["configs"])
+        if merged.get("output") is None:
+            merged["output"] = res.get("output")
+        if res.get("split_error") and not merged.get("split_error"):
+            merged["split_error"] = res["split_error"]
+        merged["workers"].append(worker)
+    results = []
+    for pl in plans:
+        job, merged = pl["job"], pl["merged"]
+        if merged is None:                       # nothing measured for this state
+            merged = {"name": pl["label"], "source": job["state"], "particles": pl["n_est"], "box": None,
+                      "tiles": job["tiles"] or [1, 1], "seam_contacts": None,
+                      "tiling": opts.tiling if job["tiles"] else None, "split_error": None,
+                      "output": None, "configs": {}, "workers": []}
+        # configurations in a fixed order (threads, then ledger mode as requested)
+        order = [c.key for _t, cs in pl["groups"] for c in cs]
+        merged["configs"] = {key: merged["configs"][key] for key in order if key in merged["configs"]}
+        merged["not_measured"] = pl["not_measured"]
+        merged["protocol"] = asdict(pl["proto"])
         merged["worker_seconds"] = sum(w["worker_seconds"] for w in merged["workers"])
-        merged["dispatch_overhead_seconds"] = merged["workers"][0].get("dispatch_overhead_seconds")
+        merged["dispatch_overhead_seconds"] = (merged["workers"][0].get("dispatch_overhead_seconds")
+                                               if merged["workers"] else None)
         merged["threading_layer"] = next((w["threading_layer"] for w in merged["workers"]
                                           if w.get("threading_layer")), None)
         if job.get("target"):
@@ -840,8 +982,9 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
     probes = []
     if opts.compile_probe and not opts.in_process:
         probe_state = next((s for s in states if os.path.basename(s) == REFERENCE_FILES[0]), states[0])
-        if opts.wait_quiet > 0:
-            wait_quiet(opts.wait_quiet, log)
+        left = max(0.0, opts.patience - waited_total)
+        if left > 0:
+            waited_total += wait_quiet(min(60.0, left), log)["waited_seconds"]
         for t in opts.threads:
             with tempfile.TemporaryDirectory(prefix="grainlab-bench-cache-") as cache:
                 for label in ("cold", "warm"):
@@ -861,6 +1004,11 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
                      "walls": "6 walls of the box, steel with the spheres' elastic constants"},
            "acceptance": {"targets": ACCEPTANCE, "liggghts_3_8": LIGGGHTS, "state": ACCEPTANCE_STATE},
            "output_cadence": OUTPUT_CADENCE, "states": results, "compile_probes": probes}
+    prints = sorted({w.get("solver_fingerprint") for st in results for w in st.get("workers", [])
+                     if w.get("solver_fingerprint")})
+    out["solver_fingerprints"] = prints
+    out["quiet_wait_seconds"] = waited_total
+    out["patience_seconds"] = opts.patience
     out["summary"] = summarize(out)
     out["total_seconds"] = time.perf_counter() - t_start
     md = render_markdown(out)
@@ -939,15 +1087,22 @@ def summarize(out: dict) -> dict:
             if on and off:
                 summ[f"ledger_overhead_t{t}"] = off / on - 1.0            # extra time per step
                 summ[f"ledger_throughput_loss_t{t}"] = 1.0 - on / off
-    scaling = {}
-    for key in sorted({k for s in states for k in s["configs"]}):
-        pts = [(s["particles"], s["configs"][key]["ns_per_particle_step"]) for s in states
-               if key in s["configs"]]
-        if len(pts) >= 2:
-            costs = [c for _n, c in pts]
-            scaling[key] = {"points": pts, "ratio_max_min": max(costs) / min(costs)}
-    summ["scaling"] = scaling
-    summ["scaling_ratio"] = scaling.get("t1-on", {}).get("ratio_max_min")
+    def ratios(metric, subset):
+        table = {}
+        for key in sorted({k for s in subset for k in s["configs"]}):
+            pts = [(s["particles"], s["configs"][key][metric]) for s in subset
+                   if key in s["configs"] and s["configs"][key][metric]]
+            if len(pts) >= 2:
+                costs = [c for _n, c in pts]
+                table[key] = {"points": pts, "ratio_max_min": max(costs) / min(costs)}
+        return table
+
+    summ["scaling"] = ratios("ns_per_particle_step", states)
+    summ["scaling_ratio"] = summ["scaling"].get("t1-on", {}).get("ratio_max_min")
+    summ["scaling_per_contact"] = ratios("ns_per_contact_step", states)
+    # the same local structure at every N: the acceptance packing and its tiled copies
+    same = [s for s in states if s["name"].startswith(ACCEPTANCE_STATE)]
+    summ["scaling_same_structure"] = ratios("ns_per_particle_step", same)
     return summ
 
 
@@ -974,7 +1129,12 @@ def render_markdown(out: dict) -> str:
         f"Generated {out['generated']} at git `{out['git']['revision']}`"
         + (f" with uncommitted changes under dem_core/ ({', '.join(out['git']['solver_files_modified'])})"
            if out["git"]["solver_files_modified"] else "")
-        + f"; total benchmark runtime {out['total_seconds']:.0f} s.",
+        + (f"; WARNING: the solver sources changed during the run (fingerprints "
+           f"{', '.join(out['solver_fingerprints'])}), so the workers did not all time the same code"
+           if len(out.get("solver_fingerprints", [])) > 1 else
+           (f"; solver source fingerprint {out['solver_fingerprints'][0]}" if out.get("solver_fingerprints") else ""))
+        + f"; total benchmark runtime {out['total_seconds']:.0f} s, of which "
+        f"{out.get('quiet_wait_seconds', 0):.0f} s waiting for other processes to leave the CPUs.",
         "",
         "## Machine",
         "",
@@ -996,18 +1156,23 @@ def render_markdown(out: dict) -> str:
         "|---|---|---|---|---|",
     ]
     one, two = s.get("one_thread_mps"), s.get("two_thread_mps")
+    acc_state = next((x for x in out["states"] if x["name"] == ACCEPTANCE_STATE), {})
+    skipped = {nm["threads"] for nm in acc_state.get("not_measured", [])}
+
+    def measured(v, threads, nd=2, unit=""):
+        return "not measured (machine busy)" if v is None and threads in skipped else _fmt(v, nd, unit)
     lo1, hi1 = LIGGGHTS["one_thread_mps"]
     lo2, hi2 = LIGGGHTS["two_thread_mps"]
-    lines.append(f"| 1 thread, M particle-steps/s | >= {t['one_thread_mps']:.0f} | {_fmt(one)} | {lo1}-{hi1} | "
+    lines.append(f"| 1 thread, M particle-steps/s | >= {t['one_thread_mps']:.0f} | {measured(one, 1)} | {lo1}-{hi1} | "
                  f"{_verdict(None if one is None else one >= t['one_thread_mps'])} |")
-    lines.append(f"| 2 threads, M particle-steps/s | >= {t['two_thread_mps']:.0f} | {_fmt(two)} | {lo2}-{hi2} | "
+    lines.append(f"| 2 threads, M particle-steps/s | >= {t['two_thread_mps']:.0f} | {measured(two, 2)} | {lo2}-{hi2} | "
                  f"{_verdict(None if two is None else two >= t['two_thread_mps'])} |")
     for th in (1, 2):
         ov = s.get(f"ledger_overhead_t{th}")
         loss = s.get(f"ledger_throughput_loss_t{th}")
         lines.append(f"| ledger overhead, {th} thread{'s' if th > 1 else ''} (t_on / t_off - 1; "
                      f"throughput loss 1 - r_on / r_off in brackets) | <= {t['ledger_overhead'] * 100:.0f} % | "
-                     f"{_fmt(None if ov is None else ov * 100, 1, ' %')} ({_fmt(None if loss is None else loss * 100, 1, ' %')}) | - | "
+                     f"{measured(None if ov is None else ov * 100, th, 1, ' %')} ({_fmt(None if loss is None else loss * 100, 1, ' %')}) | - | "
                      f"{_verdict(None if ov is None else ov <= t['ledger_overhead'])} |")
     sr = s.get("scaling_ratio")
     npts = s.get("scaling", {}).get("t1-on", {}).get("points", [])
@@ -1045,11 +1210,15 @@ def render_markdown(out: dict) -> str:
                 f"{c['rebuilds_in_timed_runs']} | {c['cpu_over_wall']['median']:.2f} | "
                 f"{c['preemptions_per_second']['median']:.0f} | "
                 f"{_fmt(c['particle_steps_per_cpu_second']['median'] / 1e6 if c['particle_steps_per_cpu_second'] else None)} |")
+        for nm in st.get("not_measured", []):
+            lines.append(f"| {st['name']} | {st['particles']:,} | {nm['threads']} | "
+                         f"{', '.join(k.split('-', 1)[1] for k in nm['configs'])} | not measured: {nm['reason']} "
+                         "| | | | | | | | | | |")
     lines += ["", "Each state runs in one worker process per thread count. Other processes during each "
               "worker's timed runs (CPUs they kept busy: machine busy time from /proc/stat minus this "
-              "benchmark's; a round of timed calls or a split block during which they used more than "
-              "0.3 CPUs is discarded and rerun after waiting for a quiet machine, up to a limit), and "
-              "the load average at start -> end:", ""]
+              "benchmark's; a round of timed calls or a split block during which they used more CPUs "
+              "than the worker's threads leave free (at least 0.3) is discarded and rerun after waiting "
+              "for the CPUs to clear, within the run's patience), and the load average at start -> end:", ""]
     for st in out["states"]:
         for w in st.get("workers", []):
             lines.append(
@@ -1125,22 +1294,34 @@ def render_markdown(out: dict) -> str:
               + " | max/min | target |",
               "|---|" + "---|" * (len({st['particles'] for st in out['states']}) + 2)]
     sizes = sorted({st["particles"] for st in out["states"]})
-    for key, sc in s.get("scaling", {}).items():
-        by_n = dict((n, c) for n, c in sc["points"])
-        lines.append(f"| {key} | " + " | ".join(_fmt(by_n.get(n), 0, " ns") for n in sizes)
-                     + f" | {sc['ratio_max_min']:.2f} | {'<= 1.5' if key == 't1-on' else ''} |")
+    for label, table, unit in (("per particle-step", s.get("scaling", {}), ""),
+                               ("per particle-step, same structure (the 11,700 packing and its tiles)",
+                                s.get("scaling_same_structure", {}), ""),
+                               ("per contact-step", s.get("scaling_per_contact", {}), "")):
+        for key, sc in table.items():
+            by_n = dict((n, c) for n, c in sc["points"])
+            target = "<= 1.5" if (key == "t1-on" and table is s.get("scaling")) else ""
+            lines.append(f"| {key}, {label} | " + " | ".join(_fmt(by_n.get(n), 0, " ns") for n in sizes)
+                         + f" | {sc['ratio_max_min']:.2f} | {target} |")
+    lines += ["", "Contacts per particle differ between the states (see Throughput: the reference "
+              "packings are not at rest under the benchmark's contact law and their contact numbers "
+              "drift during the run), so the per-particle cost mixes size effects with contact "
+              "density; the same-structure and per-contact rows separate the two."]
     # ---------------------------------------------------------------- compile
+    all_keys = []
+    for st in out["states"]:
+        all_keys += [k for k in st["configs"] if k not in all_keys]
     lines += ["", "## Compile time", "",
               "`Simulation.compile_seconds` (construction: rebuild, first forces and the compile of "
               "the step loop) of each configuration, in the order built in each worker process "
               "(later configurations reuse the leaf kernels compiled or loaded by earlier ones; the "
               "composed contact pass and step loop are never cached on disk):", "",
-              "| state | " + " | ".join(out["states"][0]["configs"]) + " |",
-              "|---|" + "---|" * len(out["states"][0]["configs"])]
+              "| state | " + " | ".join(all_keys) + " |",
+              "|---|" + "---|" * len(all_keys)]
     for st in out["states"]:
         lines.append(f"| {st['name']} | " + " | ".join(
             f"{st['configs'][k]['compile_seconds']:.1f} s" if k in st["configs"] else "-"
-            for k in out["states"][0]["configs"]) + " |")
+            for k in all_keys) + " |")
     if out["compile_probes"]:
         lines += ["", "Time to the first step in a fresh process (probe on "
                   f"{os.path.basename(out['states'][0]['source'])}, ledger on), with an empty "
@@ -1171,15 +1352,24 @@ def render_markdown(out: dict) -> str:
               "Ledger off = `Simulation(ledger=False, "
               "particle_energy=False)`; on = the defaults (ledger and per-particle shares); on-nopp = "
               "ledger on, per-particle shares off.",
-              "* Large states: the 11,700-particle packing tiled in x and y, copy (kx, ky) shifted by "
-              "(kx 60 mm, ky 60 mm, 0) with its velocities and spins, the box enlarged to (nx 60 mm, ny 60 mm, H) "
-              "with its six walls; this keeps the local structure (contacts and Verlet pairs per particle) of the "
-              "reference packing. The interior seams are free faces where the side-wall contacts were."
-              + "".join(f" {st['name']}: {st['particles']:,} particles, {st['seam_overlaps']} image pairs "
-                        f"overlapping across a seam." for st in tiled),
+              "* Large states: the 11,700-particle packing tiled nx x ny times in x and y, copy (kx, ky) "
+              "shifted by (kx 60 mm, ky 60 mm, 0) with its velocities and spins, the box enlarged to "
+              "(nx 60 mm, ny 60 mm, H) with its six walls. "
+              + ("Mirror tiling (the default): copies with odd kx are reflected in x and copies with odd ky in y "
+                 "(positions, velocities, spins as axial vectors), so every interior seam is a mirror plane: a "
+                 "sphere that leaned on a side wall now leans on its own image, and the packing keeps its lateral "
+                 "confinement. Plain shifted copies (`--tiling shift`) turn the seams into free faces: the settled "
+                 "packing leans on its side walls, so each copy relaxes sideways during the run and its contact "
+                 "number drifts away from the reference packing's (1.23 vs 1.57 contacts per particle after 3,200 "
+                 "steps in a 2 x 2 test, against 1.54 for mirror tiling), which would bias a per-particle cost "
+                 "comparison. "
+                 if any(st.get("tiling") == "mirror" for st in tiled) else
+                 "Shifted copies (`--tiling shift`): the seams are free faces where the side-wall contacts were. ")
+              + "".join(f"{st['name']}: {st['particles']:,} particles, {st['seam_contacts']} contacts across "
+                        f"the seams at the start. " for st in tiled),
               f"* Python-to-Numba dispatch cost of one pass call (included in the per-pass times, "
               f"absent from `advance()`): "
-              f"{out['states'][0].get('dispatch_overhead_seconds', 0) * 1e6:.1f} us.",
+              f"{(out['states'][0].get('dispatch_overhead_seconds') or 0) * 1e6:.1f} us.",
               ""]
     return "\n".join(lines)
 

@@ -27,13 +27,25 @@ def _state_file(path, n=300, seed=3):
 def test_tiling_keeps_the_packing_and_its_box(tmp_path):
     st = bench.load_state(str(_state_file(tmp_path / "s.csv", n=200)))
     assert st["box"] == pytest.approx((0.020, 0.020, 0.012))
-    big = bench.tile_state(st, 2, 3)
-    assert big["position"].shape == (1200, 3)
-    assert big["box"] == pytest.approx((0.040, 0.060, 0.012))
-    assert np.allclose(big["position"][:200], st["position"])
-    assert np.allclose(big["position"][200:400] - st["position"], [0.0, 0.020, 0.0])
-    assert np.all(big["position"][:, :2] < np.array(big["box"][:2]))
-    assert big["seam_overlaps"] == 0
+    shift = bench.tile_state(st, 2, 3, "shift")
+    assert shift["position"].shape == (1200, 3)
+    assert shift["box"] == pytest.approx((0.040, 0.060, 0.012))
+    assert np.allclose(shift["position"][:200], st["position"])
+    assert np.allclose(shift["position"][200:400] - st["position"], [0.0, 0.020, 0.0])
+    assert np.allclose(shift["velocity"][200:400], st["velocity"])
+    assert shift["seam_contacts"] == 0
+    mirror = bench.tile_state(st, 2, 3)                       # the default: mirror images
+    assert mirror["box"] == pytest.approx(shift["box"])
+    assert np.allclose(mirror["position"][:200], st["position"])
+    # copy (0, 1) is reflected in y: y -> 2 Ly - y, vy -> -vy, spin (-wx, wy, -wz)
+    p, v, w = (mirror[k][200:400] for k in ("position", "velocity", "spin"))
+    assert np.allclose(p[:, 1], 0.040 - st["position"][:, 1]) and np.allclose(p[:, [0, 2]], st["position"][:, [0, 2]])
+    assert np.allclose(v * [1, -1, 1], st["velocity"]) and np.allclose(w * [-1, 1, -1], st["spin"])
+    # copy (1, 0) is reflected in x
+    p = mirror["position"][600:800]
+    assert np.allclose(p[:, 0], 0.040 - st["position"][:, 0])
+    for big in (shift, mirror):
+        assert np.all((big["position"][:, :2] > 0) & (big["position"][:, :2] < np.array(big["box"][:2])))
     assert bench.tiles_for(100000, 11700) == (3, 3)
 
 
@@ -69,6 +81,9 @@ def test_harness_output_structure(tmp_path):
     row = bench._split_table(st, "t1-on", data["output_cadence"])
     assert row["forces"] > 0 and {"ledger", "integration", "detection", "output"} <= set(row)
     assert out["summary"]["scaling"] == {}
+    # a worker the busy machine could not host is reported, not silently dropped
+    st["not_measured"] = [{"threads": 2, "configs": ["t2-on"], "reason": "other processes used 2 CPUs"}]
+    assert "not measured: other processes used 2 CPUs" in bench.render_markdown(data)
 
 
 def test_pass_timing_restores_the_state(tmp_path):

@@ -25,7 +25,7 @@ from grainlab.cli import main  # noqa: E402
 
 TINY = ["sample.count=150", "shear_box.length=0.011", "shear_box.width=0.011",
         "protocol.target_displacement=0.0003", "protocol.shear_samples=50", "protocol.frames=2",
-        "simulation.threads=1", "simulation.courant=0.3"]
+        "simulation.threads=1", "simulation.courant=0.3", "sample.preparation_friction=0.3"]
 BASE_VARY = ["interactions.0.friction=0.1,0.3", "simulation.courant=0.3,0.25"]
 NAMES = ["friction-0.1__courant-0.3", "friction-0.1__courant-0.25",
          "friction-0.3__courant-0.3", "friction-0.3__courant-0.25"]

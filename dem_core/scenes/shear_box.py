@@ -395,7 +395,8 @@ class ShearBox:
         sim.set_wall_servo("top", self.normal_stress * self.area, relax=pr["servo_relax"],
                            max_speed=pr["servo_max_speed"], in_plane_velocity=(v, 0.0, 0.0))
         duration = self.target_displacement / v
-        steps = max(1, int(round(duration / sim.dt)))
+        # enough steps to reach the target (rounding down would stop one step short of it)
+        steps = max(1, int(np.ceil(duration / sim.dt * (1.0 - 1e-12))))
         n_samples = int(pr["shear_samples"])
         box = self
         self.log(f"shearing at {v * 1e3:.4g} mm/s (inertial number {inertial:.2e}) to u = "

@@ -1,0 +1,119 @@
+"""``grainlab bench``: the throughput benchmark (``dem_core.bench``), written to reports/bench/."""
+from __future__ import annotations
+
+import shlex
+import sys
+
+
+def _ints(text):
+    return [int(x) for x in str(text).split(",") if x.strip()]
+
+
+def _words(text):
+    return [x.strip() for x in str(text).split(",") if x.strip()]
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "bench", help="throughput benchmark: particle-steps/s, time split, scaling, compile time",
+        description="Measure the step loop on the reference dense packings (and tiled copies of "
+                    "the 11,700-particle one at ~100,000 particles) and write reports/bench/bench.json "
+                    "and reports/bench/README.md. With no options it regenerates exactly those files.")
+    p.add_argument("--state", action="append", default=[], metavar="FILE",
+                   help="a state file (x,y,z,vx,vy,vz,wx,wy,wz; header with 'radius R' and '0<z<H'); "
+                        "repeatable (default: dense_3000.csv and dense_11700.csv)")
+    p.add_argument("--tiled", action="append", type=int, default=None, metavar="N",
+                   help="also a tiled copy of dense_11700 with about N particles (repeatable; default 100000)")
+    p.add_argument("--no-tiled", action="store_true", help="no tiled states")
+    p.add_argument("--tiling", choices=("mirror", "shift"), default="mirror",
+                   help="how tiled states are made: mirror images across each seam (default; keeps "
+                        "the packing's lateral confinement) or plain shifted copies (free seams)")
+    p.add_argument("--million", action="store_true",
+                   help="add a tiled state of ~1,000,000 particles (ledger on, 1 and 2 threads, "
+                        "3 x 200 steps; several minutes and ~2 GB more)")
+    p.add_argument("--threads", type=_ints, default=[1, 2], metavar="T,T", help="thread counts (default 1,2)")
+    p.add_argument("--ledger", type=_words, default=["on", "off"], metavar="on,off",
+                   help="ledger modes (default on,off)")
+    p.add_argument("--warmup", type=int, default=200, help="warm-up steps (default 200)")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per configuration (default 5)")
+    p.add_argument("--steps", type=int, default=500, help="steps per timed run (default 500)")
+    p.add_argument("--no-compile-probe", action="store_true",
+                   help="skip the cold/warm Numba-cache time-to-first-step probes")
+    p.add_argument("--quick", action="store_true",
+                   help="a short look: 3 x 100 steps, short split, no probes (numbers are rougher)")
+    p.add_argument("--patience", type=float, default=900.0, metavar="SECONDS",
+                   help="on a shared machine, timed rounds disturbed by other processes are rerun "
+                        "after waiting for the CPUs to clear; SECONDS bounds the total waiting "
+                        "(default 900; 0: never wait). Their load is recorded either way")
+    p.add_argument("--threading-layer", choices=("omp", "tbb", "workqueue"), default=None,
+                   help="NUMBA_THREADING_LAYER of the benchmark processes (default: Numba's choice)")
+    p.add_argument("-o", "--out", default=None, metavar="DIR",
+                   help="output folder (default: reports/bench in the repository)")
+    p.set_defaults(func=cmd_bench)
+
+
+def _command(args) -> str:
+    parts = ["grainlab", "bench"]
+    for s in args.state:
+        parts += ["--state", s]
+    if args.no_tiled:
+        parts.append("--no-tiled")
+    for n in args.tiled or []:
+        parts += ["--tiled", str(n)]
+    if args.tiling != "mirror":
+        parts += ["--tiling", args.tiling]
+    if args.million:
+        parts.append("--million")
+    if args.threads != [1, 2]:
+        parts += ["--threads", ",".join(map(str, args.threads))]
+    if args.ledger != ["on", "off"]:
+        parts += ["--ledger", ",".join(args.ledger)]
+    for name, default in (("warmup", 200), ("repeats", 5), ("steps", 500)):
+        if getattr(args, name) != default:
+            parts += [f"--{name}", str(getattr(args, name))]
+    if args.no_compile_probe:
+        parts.append("--no-compile-probe")
+    if args.quick:
+        parts.append("--quick")
+    if args.threading_layer:
+        parts += ["--threading-layer", args.threading_layer]
+    if args.patience != 900.0:
+        parts += ["--patience", f"{args.patience:g}"]
+    if args.out:
+        parts += ["--out", args.out]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def cmd_bench(args):
+    from dem_core.bench import BenchOptions, Protocol, run_benchmark
+
+    for mode in args.ledger:
+        if mode not in ("on", "off", "on-nopp"):
+            print(f"grainlab bench: --ledger {mode!r}: expected on, off or on-nopp", file=sys.stderr)
+            return 2
+    if not args.threads or min(args.threads) < 1:
+        print("grainlab bench: --threads needs positive thread counts", file=sys.stderr)
+        return 2
+    proto = Protocol(warmup=args.warmup, repeats=args.repeats, steps=args.steps)
+    if args.quick:
+        proto = Protocol(warmup=min(args.warmup, 50), repeats=3, steps=min(args.steps, 100),
+                         split_blocks=2, split_steps=25, rebuild_repeats=3)
+    tiled = [] if args.no_tiled else list(args.tiled or [100000])
+    if args.million:
+        tiled.append(1000000)
+    opts = BenchOptions(states=list(args.state), tiled=tiled, threads=list(args.threads),
+                        ledger=list(args.ledger), compile_probe=not (args.no_compile_probe or args.quick),
+                        protocol=proto, tiling=args.tiling,
+                        large_protocol=Protocol(warmup=proto.warmup, repeats=3, steps=200,
+                                                split_blocks=2, split_steps=50, rebuild_repeats=3),
+                        out_dir=args.out, command=_command(args), patience=max(0.0, args.patience), threading_layer=args.threading_layer,
+                        skip_when_busy=True)
+    if args.million:
+        opts.large_ledger = ["on"]
+    try:
+        out = run_benchmark(opts)
+    except FileNotFoundError as exc:
+        print(f"grainlab bench: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(out["markdown"])
+    return 0
