@@ -47,8 +47,16 @@ def register(subparsers):
                         "(default 900; 0: never wait). Their load is recorded either way")
     p.add_argument("--threading-layer", choices=("omp", "tbb", "workqueue"), default=None,
                    help="NUMBA_THREADING_LAYER of the benchmark processes (default: Numba's choice)")
+    p.add_argument("--speed-vs-error", action="store_true",
+                   help="instead of the throughput benchmark: the speed-against-error study (the demo "
+                        "shear test from one prepared sample, both tangential models, Courant numbers "
+                        "1, 0.5, 0.2, 0.1, 0.05; about half an hour on one core), written to "
+                        "reports/speed-vs-error/ (resumes the runs already complete there)")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="with --speed-vs-error: cases run at once (default 1, so that wall times compare)")
     p.add_argument("-o", "--out", default=None, metavar="DIR",
-                   help="output folder (default: reports/bench in the repository)")
+                   help="output folder (default: reports/bench, or reports/speed-vs-error with "
+                        "--speed-vs-error, in the current directory)")
     p.set_defaults(func=cmd_bench)
 
 
@@ -84,8 +92,26 @@ def _command(args) -> str:
     return " ".join(shlex.quote(p) for p in parts)
 
 
+def cmd_speed_vs_error(args):
+    from dem_core import speed_error
+
+    if args.workers < 1:
+        print("grainlab bench: --workers must be at least 1", file=sys.stderr)
+        return 2
+    command = "grainlab bench --speed-vs-error"
+    if args.workers != 1:
+        command += f" --workers {args.workers}"
+    if args.out:
+        command += f" --out {shlex.quote(args.out)}"
+    speed_error.run(args.out or speed_error.OUTDIR, workers=args.workers, command=command)
+    return 0
+
+
 def cmd_bench(args):
     from dem_core.bench import BenchOptions, Protocol, run_benchmark
+
+    if args.speed_vs_error:
+        return cmd_speed_vs_error(args)
 
     for mode in args.ledger:
         if mode not in ("on", "off", "on-nopp"):

@@ -110,3 +110,22 @@ def test_cli_registers_bench():
     assert args.threads == [1] and args.no_tiled and args.quick
     assert _cmd_bench._command(args) == "grainlab bench --no-tiled --threads 1 --quick"
     assert _cmd_bench._command(parser.parse_args(["bench"])) == "grainlab bench"
+
+
+def test_cli_speed_vs_error_calls_the_study(monkeypatch, tmp_path):
+    import argparse
+
+    from dem_core import speed_error
+    from grainlab import _cmd_bench
+
+    seen = {}
+    monkeypatch.setattr(speed_error, "run", lambda outdir, workers, command: seen.update(
+        outdir=outdir, workers=workers, command=command))
+    parser = argparse.ArgumentParser()
+    _cmd_bench.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bench", "--speed-vs-error", "--workers", "2", "-o", str(tmp_path)])
+    assert args.func(args) == 0
+    assert seen == {"outdir": str(tmp_path), "workers": 2,
+                    "command": f"grainlab bench --speed-vs-error --workers 2 --out {tmp_path}"}
+    args = parser.parse_args(["bench", "--speed-vs-error", "--workers", "0"])
+    assert args.func(args) == 2
