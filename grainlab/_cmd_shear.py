@@ -22,22 +22,38 @@ def run_scene_file(path, output, overrides=(), threads=None, progress=True, from
     return run(scene, output, progress=progress, threads=threads)
 
 
-def cmd_demo(args):
+def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, from_checkpoint=None):
+    """``run_scene_file`` for a command: returns (exit status, summary), errors printed.
+
+    2: invalid scene; 3: the run stopped (watchdog, error); 130: Ctrl-C. The dataset written
+    so far stays in ``output`` in the last two cases.
+    """
     from dem_core import SceneError, SimulationError
+
+    try:
+        return 0, run_scene_file(path, output, overrides=overrides, threads=threads, progress=progress,
+                                 from_checkpoint=from_checkpoint)
+    except SceneError as exc:
+        print(f"{prog}: invalid scene: {exc}", file=sys.stderr)
+        return 2, None
+    except SimulationError as exc:
+        print(f"{prog}: stopped: {exc}\n(the dataset written so far is in {output})", file=sys.stderr)
+        return 3, None
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted; the dataset so far is in {output}", file=sys.stderr)
+        return 130, None
+
+
+def cmd_demo(args):
     from grainlab.cli import _preset_path
 
     out_dir = args.output
     os.makedirs(out_dir, exist_ok=True)
     nc = os.path.join(out_dir, "demo.nc")
-    try:
-        summary = run_scene_file(_preset_path("demo"), nc, overrides=args.set, threads=args.threads,
-                                 progress=not args.quiet)
-    except SceneError as exc:
-        print(f"grainlab demo: invalid scene: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:
-        print(f"grainlab demo: stopped: {exc}", file=sys.stderr)
-        return 3
+    rc, _ = run_for_cli("grainlab demo", _preset_path("demo"), nc, overrides=args.set, threads=args.threads,
+                        progress=not args.quiet)
+    if rc:
+        return rc
     report = os.path.join(out_dir, "report")
     try:
         from postprocess.report import make_report

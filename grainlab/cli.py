@@ -22,26 +22,15 @@ def _preset_path(name):
 
 
 def cmd_run(args):
-    from dem_core import SceneError, SimulationError
-    from grainlab._cmd_shear import run_scene_file
+    from grainlab._cmd_shear import run_for_cli
 
     path = _preset_path(args.scene)
     if path is None:
         print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
         return 2
-    try:
-        run_scene_file(path, args.output, overrides=args.set, threads=args.threads,
-                       progress=not args.quiet, from_checkpoint=args.from_checkpoint)
-    except SceneError as exc:
-        print(f"grainlab run: invalid scene: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:
-        print(f"grainlab run: stopped: {exc}\n(the dataset written so far is in {args.output})", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        print(f"\ngrainlab run: interrupted; the dataset so far is in {args.output}", file=sys.stderr)
-        return 130
-    return 0
+    rc, _ = run_for_cli("grainlab run", path, args.output, overrides=args.set, threads=args.threads,
+                        progress=not args.quiet, from_checkpoint=args.from_checkpoint)
+    return rc
 
 
 def cmd_verify(args):
