@@ -118,9 +118,9 @@ def repo_root() -> str:
 
 
 def reference_dir() -> str | None:
-    """Where the reference packings live: $GRAINLAB_BENCH_DATA, <repo>/shared/bench, /work/shared/bench."""
+    """Where the reference packings live: $GRAINLAB_BENCH_DATA, <repo>/shared/bench or ../shared/bench."""
     cands = [os.environ.get("GRAINLAB_BENCH_DATA", ""), os.path.join(repo_root(), "shared", "bench"),
-             os.path.join(os.path.dirname(repo_root()), "shared", "bench"), "/work/shared/bench"]
+             os.path.join(os.path.dirname(repo_root()), "shared", "bench")]
     for d in cands:
         if d and all(os.path.exists(os.path.join(d, f)) for f in REFERENCE_FILES):
             return d
@@ -140,7 +140,9 @@ def load_state(path: str) -> dict:
     if side is None:
         side = 0.060
     n = pos.shape[0]
-    return {"name": os.path.splitext(os.path.basename(path))[0], "source": os.path.abspath(path),
+    from .output import portable_path
+
+    return {"name": os.path.splitext(os.path.basename(path))[0], "source": portable_path(path),
             "position": pos, "radius": rad,
             "velocity": np.zeros((n, 3)) if vel is None else vel,
             "spin": np.zeros((n, 3)) if spin is None else spin,

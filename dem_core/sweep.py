@@ -56,6 +56,7 @@ import uuid
 from dataclasses import dataclass, field
 
 from .errors import SceneError
+from .output import portable_path
 
 MANIFEST = "sweep.json"
 FORMAT = "grainlab-sweep/1"
@@ -559,7 +560,7 @@ class _Manifest:
         self.old = old
         self.lock = threading.Lock()
         self.data = {
-            "format": FORMAT, "scene": plan.scene, "preset": plan.preset, "reduced": plan.reduced,
+            "format": FORMAT, "scene": portable_path(plan.scene), "preset": plan.preset, "reduced": plan.reduced,
             "mode": plan.mode, "overrides": plan.overrides, "force_prepare": plan.force_prepare,
             "varied": [{"key": k, "dimension": d, "values": [parse_value(v) for v in vals], "literals": vals}
                        for k, d, vals in zip(plan.keys, plan.dims, plan.values)],

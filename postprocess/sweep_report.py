@@ -197,7 +197,7 @@ def combine_sweep(folder, points=201, unstack=True):
     comb["prepared"] = ("case", np.array([1 if c.get("prepares") else 0 for c, _, _ in cases], dtype=np.int8),
                         {"units": "1", "long_name": "1 if the case ran its own preparation and consolidation, "
                                                     "0 if it started from another case's checkpoint"})
-    comb.attrs.update({"sweep_folder": os.path.abspath(folder), "scene": man.get("scene", ""),
+    comb.attrs.update({"sweep_folder": os.fspath(folder), "scene": man.get("scene", ""),
                        "varied_keys": json.dumps([v["key"] for v in man["varied"]]),
                        "varied_dimensions": json.dumps(dims), "mode": man.get("mode", "product"),
                        "combination": "each case's shear phase interpolated onto a common shear-displacement "

@@ -30,7 +30,7 @@ import time as _time
 import numpy as np
 
 from ..errors import SceneError, SimulationError
-from ..output import RunWriter
+from ..output import RunWriter, portable_path
 from ..runner import run_phase
 from ..walls import Wall
 from .sample import mass_grading, random_placement, sample_diameters, validate_grading
@@ -596,7 +596,7 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
             box.H0 = box.results["sample_height_H0"]
             sim._time_base = float(ck["time"])
             sim._step_base = sim.step
-            writer.set_attrs(seeded_from=os.path.abspath(os.fspath(from_checkpoint)))
+            writer.set_attrs(seeded_from=portable_path(from_checkpoint))
             log(f"sample from checkpoint {from_checkpoint}: H0 = {box.H0 * 1e3:.3f} mm, porosity "
                 f"{box.results['porosity']:.4f}")
             writer.sample("consolidation", box.extra(sim))
