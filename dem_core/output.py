@@ -146,8 +146,7 @@ class RunWriter:
             "history": f"{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')} created by grainlab {__version__}",
             "contact_model": sim.spec.canonical(),
             "tangential_model": sim.requested_tangential,
-            "history_layout": json.dumps({"tangential_spring_force": [0, 3], "tangential_spring_energy": [3, 4]}
-                                         if sim.spec.history_width else {}),
+            "history_layout": json.dumps({k: [c, c + size] for k, (c, size) in sim.spec.layout().items()}),
             "dt": sim.dt,            # of the last phase; time_step(time) has every change
             "courant": sim.courant,
             "rayleigh_time": sim.rayleigh_time,

@@ -55,9 +55,10 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
             try:
                 sim.advance(n, record=record)
             except _SimErr:
-                # keep the failing state: a last sample and frame (without contacts)
+                # keep the failing state: a last sample and frame of it, energies recomputed
                 if writer is not None:
                     try:
+                        sim.refresh()
                         writer.sample(phase, None)
                         writer.frame(phase)
                     except Exception:  # noqa: BLE001 - the original error matters more

@@ -27,7 +27,7 @@ from numba import njit
 
 from . import neighbors as nb
 from ._config import FASTMATH
-from .contact.model import (N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FEL, W_FN, W_FT,
+from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FEL, W_FN, W_FT,
                             W_K, W_NC, ContactSpec, build_contact_pass)
 from .errors import SceneError, SimulationError
 from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
@@ -569,6 +569,12 @@ class Simulation:
         self.rebuilds += 1
         self._record_valid = False
 
+    def refresh(self) -> None:
+        """Recompute forces, energies and the contact record of the current state without a step
+        (dt = 0: no ledger increment): after a watchdog stop, so the last sample and frame
+        written describe the state the run stopped in."""
+        self._initial_forces()
+
     def _initial_forces(self):
         P, C, WP, W, K = self.P, self.C, self.WP, self.W, self.K
         self._contact_pass(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius,
@@ -631,9 +637,15 @@ class Simulation:
         self.table[b, a, P_MU] = friction
 
     def _pair_law_absent(self, a, b):
+        """Some use of the material pair (a, b) has no compiled tangential law: between spheres
+        if both are sphere materials, sphere-wall if one is a sphere and the other a wall material
+        (one material may be both)."""
+        spheres = {int(k) for k in np.unique(self.P.material)}
         walls = {int(k) for k in self.W.material}
-        is_wall = a in walls or b in walls
-        return (self.spec.wall_tangential if is_wall else self.spec.tangential) == "none"
+        between_spheres = a in spheres and b in spheres
+        sphere_wall = (a in spheres and b in walls) or (b in spheres and a in walls)
+        return ((between_spheres and self.spec.tangential == "none")
+                or (sphere_wall and self.spec.wall_tangential == "none"))
 
     def move_wall(self, name: str, center) -> None:
         """Place a wall's centre (a set-up move between phases: no work is booked)."""
@@ -651,6 +663,7 @@ class Simulation:
             return
         remaining = int(n_steps)
         resume = False
+        self._record_valid = False
         t0 = _time.perf_counter()
         while remaining > 0:
             status, done = self._advance(remaining, resume, True, record, self.dt, self.gravity,
@@ -987,6 +1000,12 @@ def restore(sim, ck: dict) -> None:
     K = sim.K
     K.ledger[...] = 0.0
     K.ledger[0] = ck["ledger"]
+    if "tangential_spring_energy" in old_slots and "tangential_spring_energy" not in new_slots:
+        # a switch to a model without spring energy (Mindlin -> Coulomb): the energy the springs
+        # held leaves the state; book it as spring work released, like a separating contact
+        col = old_slots["tangential_spring_energy"][0]
+        K.ledger[0, L_SEPARATION] += sum(float(np.sum(ck[k][:, col])) for k in ("pair_history", "wall_pair_history")
+                                         if len(ck[k]))
     K.glob[...] = ck["ledger_global"]
     W.work[...] = ck["wall_work"]
     W.impulse[...] = ck["wall_impulse"]

@@ -249,3 +249,11 @@ velocity = [[60.0, 0.0, 0.0], [-60.0, 0.0, 0.0]]
     assert ds.attrs["run_status"].startswith("failed: overlap runaway")
     assert ds.sizes["frame"] >= 2          # the first frame and the state where it stopped
     assert np.all(np.isfinite(ds["position"].values))
+    # the last sample is the state it stopped in, energies recomputed from it (not left from an
+    # earlier sample): the spheres still move, overlap, and touch in the last frame
+    kt, en = ds["energy_kinetic_translational"].values, ds["energy_elastic_normal"].values
+    v = ds["velocity"].values[-1]
+    assert kt[-1] == pytest.approx(0.5 * float(np.sum(ds["mass"].values * np.sum(v * v, axis=1))), rel=1e-9)
+    assert en[-1] > 0 and kt[-1] > 0
+    assert float(ds["max_overlap_ratio"].values[-1]) > 0.05
+    assert int(ds["contact_count"].values[-1]) == 1

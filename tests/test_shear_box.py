@@ -130,3 +130,6 @@ def test_tangential_model_switch_keeps_the_ledger_continuous(run, tmp_path):
     # cumulative dissipation continues from the prepared sample's value
     assert float(ds["energy_dissipated_normal_damping"][0]) == pytest.approx(
         float(d0["energy_dissipated_normal_damping"][k]), rel=1e-9)
+    # the Coulomb model holds no spring energy (test_solver checks that the switch books it)
+    shear = np.flatnonzero(ds["phase"].values == 2)
+    assert np.all(ds["energy_elastic_tangential"].values[shear] == 0.0)

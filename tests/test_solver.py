@@ -30,7 +30,12 @@ def test_verlet_list_equals_brute_force_pairs():
         P, C = sim.P, sim.C
         rows = np.repeat(np.arange(P.position.shape[0]), np.diff(C.row_start))
         listed = set(zip(rows.tolist(), C.pair_j[: C.row_start[-1]].astype(int).tolist()))
-        assert listed == brute_force_pairs(P.position, P.radius, sim.skin) or sim.P.ref_position is not None
+        # between builds the particles moved by at most `moved` since the list was built, so the
+        # list holds every pair closer than skin - 2 moved and none farther than skin + 2 moved
+        moved = float(np.max(np.linalg.norm(P.position - P.ref_position, axis=1)))
+        assert 2 * moved < sim.skin
+        assert brute_force_pairs(P.position, P.radius, sim.skin - 2 * moved) <= listed
+        assert listed <= brute_force_pairs(P.position, P.radius, sim.skin + 2 * moved)
         # every pair that touches now must be in the list (the list stays valid between builds)
         touching = brute_force_pairs(P.position, P.radius, 0.0)
         assert touching <= listed
@@ -68,8 +73,11 @@ def test_momentum_conserved_without_walls_and_gravity():
                      interactions=[Interaction(friction=0.4, restitution=0.7, rolling_friction=1e-5)],
                      velocity=v, gravity=(0, 0, 0), courant=0.2)
     p0 = (sim.P.mass[:, None] * sim.P.velocity).sum(axis=0)
-    sim.advance(3000)
-    assert sim.energies()["contacts"] >= 0
+    most = 0
+    for _ in range(30):
+        sim.advance(100)
+        most = max(most, sim.energies()["contacts"])
+    assert most > 0          # collisions did happen
     p1 = (sim.P.mass[:, None] * sim.P.velocity).sum(axis=0)
     scale = (sim.P.mass[:, None] * np.abs(v)).sum()
     assert np.all(np.abs(p1 - p0) <= 1e-13 * scale)
@@ -135,3 +143,34 @@ def test_pour_closure_order_command_reports_second_order():
                                overrides=["simulation.duration=0.04", "particles.generate.count=300"])
     assert rows[1]["order"] > 1.5
     assert rows[1]["residual_over_dissipation"] < 1e-3
+
+
+def test_friction_cannot_be_switched_on_without_a_compiled_law():
+    sim = gas(n=20, mu=0.0)
+    assert sim.spec.tangential == "none"
+    with pytest.raises(SceneError, match=r"\(glass, glass\) cannot be switched on"):
+        sim.set_friction("glass", "glass", 0.2)
+    sim.set_friction("glass", "glass", 0.0)     # switching it off (or leaving it off) is fine
+
+
+def test_switch_to_coulomb_books_the_spring_energy_and_keeps_the_closure():
+    """Restoring a Mindlin checkpoint into a Coulomb-only simulation (the shear box's model
+    switch): the springs' stored work leaves the state as released spring work, so every other
+    term and the closure residual are unchanged."""
+    from dem_core.solver import checkpoint, restore
+
+    old = gas(n=120, mu=0.3, e=0.6, seed=3, gravity=-9.81)
+    old.advance(3000)
+    before = old.energies()
+    r_before, _ = old.closure(before)
+    assert before["elastic_tangential"] != 0 and before["contacts"] > 0
+    new = gas(n=120, mu=0.3, e=0.6, seed=3, gravity=-9.81, tangential="coulomb")
+    restore(new, checkpoint(old))
+    after = new.energies()
+    assert after["elastic_tangential"] == 0.0
+    assert after["tangential_spring_residue"] == pytest.approx(
+        before["tangential_spring_residue"] + before["elastic_tangential"], rel=1e-12, abs=1e-20)
+    for k in ("kinetic_translational", "elastic_normal", "dissipated_sliding_friction", "work_boundary"):
+        assert after[k] == pytest.approx(before[k], rel=1e-12)
+    r_after, _ = new.closure(after)
+    assert r_after == pytest.approx(r_before, rel=1e-9, abs=1e-12 * abs(before["elastic_tangential"]))
