@@ -7,12 +7,6 @@ from ._config import LEAF
 
 
 @njit(**LEAF)
-def dot3(ax, ay, az, bx, by, bz):
-    """a . b for 3-vectors given component-wise."""
-    return ax * bx + ay * by + az * bz
-
-
-@njit(**LEAF)
 def cross3(ax, ay, az, bx, by, bz):
     """a x b for 3-vectors given component-wise; returns a tuple of three floats."""
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
