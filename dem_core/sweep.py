@@ -113,7 +113,7 @@ def preset(name: str, reduced: bool = False) -> dict:
 
 def scene_path(name: str) -> str:
     """A scene file, or the file of a scene preset shipped in ``dem_core/scenes``."""
-    if os.path.exists(name):
+    if os.path.isfile(name):           # a folder of that name (``demo/``) is not a scene
         return os.path.abspath(name)
     here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenes")
     cand = os.path.join(here, name if name.endswith(".toml") else name + ".toml")

@@ -7,18 +7,14 @@ import sys
 
 
 def _preset_path(name):
-    """A scene path, or the path of a preset shipped with the package."""
-    if os.path.exists(name):
-        return name
-    here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "dem_core", "scenes")
-    import dem_core
+    """A scene file, or the file of a preset shipped with the package; None if neither."""
+    from dem_core.errors import SceneError
+    from dem_core.sweep import scene_path
 
-    pkg = os.path.join(os.path.dirname(dem_core.__file__), "scenes")
-    for d in (pkg, here):
-        cand = os.path.join(d, name if name.endswith(".toml") else name + ".toml")
-        if os.path.exists(cand):
-            return cand
-    return None
+    try:
+        return scene_path(name)
+    except SceneError:
+        return None
 
 
 def cmd_run(args):
