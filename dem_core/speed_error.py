@@ -35,6 +35,9 @@ def _shear_curves(path):
     out = {k: np.asarray(s[k].values, dtype=float) for k in
            ("shear_strain", "shear_stress", "vertical_strain", "max_overlap_ratio", "stress_ratio")}
     out["summary"] = json.loads(ds.attrs.get("summary", "{}"))
+    steps = np.asarray(ds["step"].values)
+    # steps of the shear phase alone (the preparing case's file also holds its preparation)
+    out["shear_steps"] = int(steps[sel[-1]] - (steps[sel[0] - 1] if sel[0] > 0 else 0))
     ds.close()
     return out
 
@@ -61,7 +64,7 @@ def analyse(manifest, outdir):
             rows.append({
                 "model": model, "courant": float(c["values"]["simulation.courant"]),
                 "shear_seconds": s.get("shear_seconds", float("nan")),
-                "steps": s.get("steps"),
+                "steps": cv["shear_steps"],
                 "closure": s.get("shear_closure_relative_to_work", float("nan")),
                 "max_overlap_ratio": float(np.nanmax(cv["max_overlap_ratio"])),
                 "tau_error": float(np.sqrt(np.nanmean((tau - ref["shear_stress"]) ** 2)) / tau_scale),
@@ -74,15 +77,39 @@ def analyse(manifest, outdir):
     return rows
 
 
-def recommend(rows, tolerance=0.01):
-    """Per model: the largest C whose closure residual, tau and eps_v errors are all below tolerance."""
+def recommend(rows, tolerance=0.01, floor_factor=1.5):
+    """Per model, the largest C that passes each of three criteria (None: no tested C does).
+
+    ``closure_only``: closure residual (the integration error itself) under ``tolerance``.
+    ``all_errors``: closure, tau(gamma) and eps_v(gamma) deviations all under ``tolerance``.
+    ``within_noise``: closure under ``tolerance`` and each curve deviation at most
+    ``floor_factor`` times the chaotic floor, the deviation of the second-finest run from the
+    finest (two runs that differ only in dt diverge particle by particle, so their curves
+    differ by the sample's own fluctuation: a coarser C whose curves differ no more than that
+    is indistinguishable from the finest run); ``noise_floor`` gives that floor.
+    """
     out = {}
     for model in sorted({r["model"] for r in rows}):
-        good = [r["courant"] for r in rows if r["model"] == model and not r["reference"]
-                and r["closure"] < tolerance and r["tau_error"] < tolerance and r["ev_error"] < tolerance]
-        closure_ok = [r["courant"] for r in rows if r["model"] == model and r["closure"] < tolerance]
+        mine = sorted([r for r in rows if r["model"] == model], key=lambda r: r["courant"])
+        coarse = [r for r in mine if not r["reference"]]
+        good = [r["courant"] for r in coarse
+                if r["closure"] < tolerance and r["tau_error"] < tolerance and r["ev_error"] < tolerance]
+        closure_ok = [r["courant"] for r in mine if r["closure"] < tolerance]
+        floor = None
+        quiet = []
+        if coarse:
+            f = coarse[0]
+            floor = {"courant": f["courant"], "tau_error": f["tau_error"], "ev_error": f["ev_error"]}
+            for r in coarse:
+                if (r["closure"] < tolerance and r["tau_error"] <= floor_factor * max(f["tau_error"], tolerance / floor_factor)
+                        and r["ev_error"] <= floor_factor * max(f["ev_error"], tolerance / floor_factor)):
+                    quiet.append(r["courant"])
+                else:
+                    break           # the largest C of an unbroken run from the finest
         out[model] = {"all_errors": max(good) if good else None,
-                      "closure_only": max(closure_ok) if closure_ok else None}
+                      "closure_only": max(closure_ok) if closure_ok else None,
+                      "within_noise": max(quiet) if quiet else None,
+                      "noise_floor": floor, "floor_factor": floor_factor}
     return out
 
 
@@ -106,7 +133,10 @@ def plot(rows, path):
             ax.set_xlabel("wall time of the shear phase [s]")
             ax.set_ylabel(label + " [1]")
             ax.axhline(0.01, color="0.6", lw=0.8, ls="--")
+    from matplotlib.ticker import NullFormatter
+
     for ax in axes:
+        ax.xaxis.set_minor_formatter(NullFormatter())      # log-axis minor labels overlap
         ax.legend(fontsize=8)
         ax.grid(True, which="both", lw=0.3)
     fig.suptitle("speed against error: demo shear test, one prepared sample (dashed: 1 %)")
@@ -127,10 +157,15 @@ def markdown(rows, rec, command, meta):
                      f"{r['final_vertical_strain']:+.4f} |")
     lines += ["", "![speed against error](speed_vs_error.png)", "", "## Recommendation", ""]
     for model, v in rec.items():
-        a, c = v["all_errors"], v["closure_only"]
-        lines.append(f"- **{model}**: largest C with every error (closure, tau, eps_v) under 1 %: "
-                     f"{a if a is not None else 'none of the tested'}; largest C whose closure residual "
-                     f"(the integration error itself) is under 1 %: {c if c is not None else 'none'}.")
+        a, c, q, f = v["all_errors"], v["closure_only"], v.get("within_noise"), v.get("noise_floor")
+        line = (f"- **{model}**: largest C whose closure residual (the integration error itself) is "
+                f"under 1 %: {c if c is not None else 'none'}; with every error (closure, tau, eps_v) under "
+                f"1 %: {a if a is not None else 'none of the tested'}")
+        if f is not None:
+            line += (f"; with the curves within {v['floor_factor']:g} x the chaotic floor (the deviation of "
+                     f"C = {f['courant']:g} from the finest run: tau {f['tau_error']:.1%}, eps_v "
+                     f"{f['ev_error']:.1%}): {q if q is not None else 'none'}")
+        lines.append(line + ".")
     lines += ["", "Deviations of the curves are against the finest run (C = 0.05) of the same model. DEM is "
               "chaotic, so two runs with different dt take different particle paths and their curves differ "
               "at the level of the sample's own fluctuations; that floor, not the integration error, sets "

@@ -21,5 +21,10 @@ def test_speed_vs_error_study_writes_table_plot_and_recommendation(tmp_path):
     for name in ("README.md", "speed_vs_error.png", "speed_vs_error.json"):
         assert os.path.getsize(os.path.join(out, name)) > 100
     data = json.load(open(os.path.join(out, "speed_vs_error.json")))
-    assert "mindlin" in data["recommendation"]
+    rec = data["recommendation"]["mindlin"]
+    # the finest coarse run sets the chaotic floor and is within it by construction
+    assert rec["noise_floor"]["courant"] == 0.5 and rec["within_noise"] == 0.5
+    assert rec["closure_only"] == 0.5
+    # the table counts the shear steps only (the preparing case's file also holds its preparation)
+    assert abs(coarse["steps"] - ref[0]["steps"] / 2) <= 1
     assert "grainlab bench --speed-vs-error" in open(os.path.join(out, "README.md")).read()
