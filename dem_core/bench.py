@@ -142,7 +142,11 @@ def load_state(path: str) -> dict:
     n = pos.shape[0]
     from .output import portable_path
 
-    return {"name": os.path.splitext(os.path.basename(path))[0], "source": portable_path(path),
+    source = portable_path(path)
+    ref = reference_dir()
+    if ref is not None and os.path.dirname(os.path.abspath(path)) == os.path.abspath(ref):
+        source = os.path.join("<reference packings>", os.path.basename(path))
+    return {"name": os.path.splitext(os.path.basename(path))[0], "source": source,
             "position": pos, "radius": rad,
             "velocity": np.zeros((n, 3)) if vel is None else vel,
             "spin": np.zeros((n, 3)) if spin is None else spin,

@@ -98,14 +98,13 @@ def git_revision() -> str:
 
 def portable_path(path) -> str:
     """``path`` as recorded in datasets, manifests and reports: relative to the working directory
-    or to the project (the folder holding ``dem_core``) when it lies inside one of them or beside
-    the project (``../shared/...``), so that files made here say nothing about this machine's
-    layout; otherwise unchanged."""
+    or to the project (the folder holding ``dem_core``) when it lies inside one of them, so that
+    files made here say nothing about this machine's layout; otherwise unchanged."""
     path = os.path.abspath(os.fspath(path))
     project = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for root, base in ((os.getcwd(), os.getcwd()), (project, project), (os.path.dirname(project), project)):
+    for root in (os.getcwd(), project):
         if os.path.dirname(root) != root and os.path.commonpath([path, root]) == root:
-            return os.path.relpath(path, base)
+            return os.path.relpath(path, root)
     return path
 
 
