@@ -264,7 +264,7 @@ def _pass_args(sim):
                WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
                W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
                sim.table, sim.dt, False, False, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-               K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+               K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
                K.ledger, K.state, K.diag, K.dissipation)
     opening = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
                P.roll_torque, P.inv_mass, P.inv_inertia, sim.gravity, sim.dt, P.ref_position,
@@ -315,7 +315,8 @@ def _time_passes(sim, n_reps: int) -> dict:
             sim._contact_pass(*contact)
             t2 = clock()
             if multi:
-                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling)
+                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling, K.chunk_lo,
+                              K.span_hi)
             t3 = clock()
             closing_kick(*closing)
             t4 = clock()

@@ -128,17 +128,31 @@ def closing_kick(position, velocity, spin, force, torque, roll_torque, roll_stre
 
 
 @njit(**_PAR)
-def reduce_chunks(acc_force, acc_torque, acc_roll, rolling):
-    """Sum the per-chunk private accumulators into chunk 0, in chunk order (deterministic)."""
+def reduce_chunks(acc_force, acc_torque, acc_roll, rolling, chunk_lo, span_hi):
+    """Sum the per-chunk private accumulators into chunk 0, in chunk order (deterministic).
+
+    Chunk c wrote (and zeroed) only the particles [chunk_lo[c], span_hi[c]); entries outside
+    that span are stale and are skipped. Particles below chunk_lo[1] belong to chunk 0 alone.
+    """
     n_chunks = acc_force.shape[0]
     n = acc_force.shape[1]
-    for i in prange(n):
-        for c in range(1, n_chunks):
+    if n_chunks < 2:
+        return
+    span0 = span_hi[0]
+    for i in prange(chunk_lo[1], n):
+        if i >= span0:
             for k in range(3):
-                acc_force[0, i, k] += acc_force[c, i, k]
-                acc_torque[0, i, k] += acc_torque[c, i, k]
+                acc_force[0, i, k] = 0.0
+                acc_torque[0, i, k] = 0.0
             if rolling:
-                acc_roll[0, i] += acc_roll[c, i]
+                acc_roll[0, i] = 0.0
+        for c in range(1, n_chunks):
+            if i >= chunk_lo[c] and i < span_hi[c]:
+                for k in range(3):
+                    acc_force[0, i, k] += acc_force[c, i, k]
+                    acc_torque[0, i, k] += acc_torque[c, i, k]
+                if rolling:
+                    acc_roll[0, i] += acc_roll[c, i]
 
 
 SERVO_INTEGRAL_STEPS = 2000.0

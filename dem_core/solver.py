@@ -104,6 +104,7 @@ class Work(NamedTuple):
     chunk_hi: np.ndarray
     wchunk_lo: np.ndarray
     wchunk_hi: np.ndarray
+    span_hi: np.ndarray
     acc_force: np.ndarray
     acc_torque: np.ndarray
     acc_roll: np.ndarray
@@ -171,10 +172,12 @@ def build_stepper(spec: ContactSpec):
                          WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
                          W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
                          table, dt, sample, record, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-                         K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+                         K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
+                         K.acc_wall,
                          K.ledger, K.state, K.diag, K.dissipation)
             if n_chunks > 1:
-                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING)
+                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                              K.span_hi)
             _wall_loads(W, K.acc_wall, dt)
             closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
                          P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, gravity,
@@ -446,6 +449,7 @@ class Simulation:
                             touch=np.zeros(0, np.uint8), rec=np.zeros((0, N_REC)))
         self.K = Work(chunk_lo=np.zeros(n_chunks, np.int64), chunk_hi=np.zeros(n_chunks, np.int64),
                       wchunk_lo=np.zeros(n_chunks, np.int64), wchunk_hi=np.zeros(n_chunks, np.int64),
+                      span_hi=np.zeros(n_chunks, np.int64),
                       acc_force=acc_force, acc_torque=acc_torque, acc_roll=acc_roll,
                       acc_wall=np.zeros((n_chunks, nw, N_WALLACC)),
                       ledger=np.zeros((n_chunks, N_LEDGER)), state=np.zeros((n_chunks, N_STATE)),
@@ -564,6 +568,11 @@ class Simulation:
         K.chunk_hi[:] = edges[1:]
         K.wchunk_lo[:] = np.searchsorted(wi[:mw], K.chunk_lo)
         K.wchunk_hi[:] = np.searchsorted(wi[:mw], K.chunk_hi)
+        # the particles a chunk's pairs write to: its own and their partners j > i
+        for c in range(n_chunks):
+            a, b = row_start[K.chunk_lo[c]], row_start[K.chunk_hi[c]]
+            top = int(pair_j[a:b].max()) + 1 if b > a else 0
+            K.span_hi[c] = max(int(K.chunk_hi[c]), top)
         P.ref_position[...] = P.position
         W.ref_center[...] = W.center
         self.rebuilds += 1
@@ -582,10 +591,12 @@ class Simulation:
                            WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
                            W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
                            self.table, 0.0, True, True, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-                           K.wchunk_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
+                           K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
+                         K.acc_wall,
                            K.ledger, K.state, K.diag, K.dissipation)
         if K.chunk_lo.shape[0] > 1:
-            reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling)
+            reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling, K.chunk_lo,
+                          K.span_hi)
         _wall_loads(W, K.acc_wall, 0.0)
         closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
                      P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, self.gravity,

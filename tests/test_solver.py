@@ -1,4 +1,5 @@
 """Solver-level properties: neighbour lists, history carry-over, conservation laws, errors."""
+import numba
 import numpy as np
 import pytest
 
@@ -174,3 +175,33 @@ def test_switch_to_coulomb_books_the_spring_energy_and_keeps_the_closure():
         assert after[k] == pytest.approx(before[k], rel=1e-12)
     r_after, _ = new.closure(after)
     assert r_after == pytest.approx(r_before, rel=1e-9, abs=1e-12 * abs(before["elastic_tangential"]))
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two Numba threads")
+def test_two_threads_equal_one_thread():
+    """Chunked parallel pass (private accumulators over each chunk's span, reduced in chunk
+    order) against the serial pass: the same physics to round-off, the same ledger, and
+    per-particle dissipation shares that still sum to the ledger's totals."""
+    kw = dict(n=200, mu=0.3, e=0.6, mur=2e-5, gravity=-9.81, seed=4)
+    one, two = gas(threads=1, **kw), gas(threads=2, **kw)
+    assert two.K.chunk_lo.shape[0] == 2
+    crossed = False
+    for _ in range(8):
+        one.advance(100)
+        two.advance(100)
+        # chunk 0 writes into chunk 1's particles through pairs across the boundary
+        crossed |= bool(two.K.span_hi[0] > two.K.chunk_hi[0])
+    assert crossed
+    sa, sb = one.state_by_id(), two.state_by_id()
+    assert np.allclose(sa["position"], sb["position"], rtol=0, atol=1e-12)
+    assert np.allclose(sa["force"], sb["force"], rtol=1e-8, atol=1e-12 * np.abs(sa["force"]).max())
+    ea, eb = one.energies(), two.energies()
+    assert ea["contacts"] == eb["contacts"] > 0
+    for key in ("dissipated_normal_damping", "dissipated_tangential_damping",
+                "dissipated_sliding_friction", "dissipated_rolling_friction", "work_boundary"):
+        assert eb[key] == pytest.approx(ea[key], rel=1e-9), key
+    for sim, e in ((one, ea), (two, eb)):
+        shares = sim.state_by_id()["dissipation"].sum(axis=0)
+        assert shares[0] == pytest.approx(e["dissipated_normal_damping"], rel=1e-9)
+        assert shares[1] == pytest.approx(e["dissipated_tangential_damping"], rel=1e-9)
+        assert shares[2] == pytest.approx(e["dissipated_sliding_friction"], rel=1e-9)

@@ -340,17 +340,20 @@ def build_contact_pass(spec: ContactSpec):
                      wpair_i, wpair_w, n_wpairs, whist, wtouch, wrec,
                      wall_center, wall_axis1, wall_axis2, wall_normal, wall_half, wall_velocity,
                      wall_material, table, dt, sample, record,
-                     chunk_lo, chunk_hi, wchunk_lo, wchunk_hi,
+                     chunk_lo, chunk_hi, wchunk_lo, wchunk_hi, span_hi,
                      acc_force, acc_torque, acc_roll, acc_wall, ledger, state, diag, dissipation):
         n_chunks = chunk_lo.shape[0]
-        n = position.shape[0]
         n_wall = wall_center.shape[0]
         for c in prange(n_chunks):
             force = acc_force[c]
             torque = acc_torque[c]
             roll = acc_roll[c]
             wacc = acc_wall[c]
-            for i in range(n):
+            share = dissipation[c]
+            # a chunk writes only to its own particles and to the partners j > i of its pairs,
+            # all in [chunk_lo, span_hi) (particles are in spatial order); the rest of its
+            # private arrays is never read (see integrate.reduce_chunks)
+            for i in range(chunk_lo[c], span_hi[c]):
                 for k in range(3):
                     force[i, k] = 0.0
                     torque[i, k] = 0.0
@@ -378,6 +381,18 @@ def build_contact_pass(spec: ContactSpec):
                 zi = position[i, 2]
                 ri = radius[i]
                 mi = material[i]
+                # i's sums over its row, kept in registers and added once at the row's end
+                fix = 0.0
+                fiy = 0.0
+                fiz = 0.0
+                qix = 0.0
+                qiy = 0.0
+                qiz = 0.0
+                rolli = 0.0
+                e_nd = 0.0
+                e_td = 0.0
+                e_fr = 0.0
+                e_sep = 0.0
                 for p in range(row_start[i], row_start[i + 1]):
                     j = pair_j[p]
                     dx = xi - position[j, 0]
@@ -393,11 +408,15 @@ def build_contact_pass(spec: ContactSpec):
                                     # the contact ended during this step: the second half of
                                     # the trapezoid of its last forces, then release its spring
                                     pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
-                                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
-                                    bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
-                                    dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
-                                    doy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
-                                    doz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
+                                    # arms: -R_i n on i, +R_j n on j, so the contact point of i
+                                    # moves relative to j by dv - (R_i w_i + R_j w_j) x n
+                                    wx = ri * spin[i, 0] + rj * spin[j, 0]
+                                    wy = ri * spin[i, 1] + rj * spin[j, 1]
+                                    wz = ri * spin[i, 2] + rj * spin[j, 2]
+                                    ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
+                                    dox = (velocity[i, 0] - velocity[j, 0] - ax) * dt
+                                    doy = (velocity[i, 1] - velocity[j, 1] - ay) * dt
+                                    doz = (velocity[i, 2] - velocity[j, 2] - az) * dt
                                     psx = 0.0
                                     psy = 0.0
                                     psz = 0.0
@@ -417,14 +436,14 @@ def build_contact_pass(spec: ContactSpec):
                                     l_fr += d_fr
                                     l_sep += released
                                     if PER_PARTICLE:
-                                        dissipation[c, i, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                                        dissipation[c, j, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                                        dissipation[c, i, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                                        dissipation[c, j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                                        dissipation[c, i, PP_FRICTION] += 0.5 * d_fr
-                                        dissipation[c, j, PP_FRICTION] += 0.5 * d_fr
-                                        dissipation[c, i, PP_SEPARATION] += 0.5 * released
-                                        dissipation[c, j, PP_SEPARATION] += 0.5 * released
+                                        e_nd += 0.5 * d_nd
+                                        e_td += 0.5 * d_td
+                                        e_fr += 0.5 * d_fr
+                                        e_sep += 0.5 * released
+                                        share[j, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                                        share[j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                                        share[j, PP_FRICTION] += 0.5 * d_fr
+                                        share[j, PP_SEPARATION] += 0.5 * released
                                 for k in range(WIDTH):
                                     hist[p, k] = 0.0
                                 touch[p] = 0
@@ -440,17 +459,24 @@ def build_contact_pass(spec: ContactSpec):
                     mj = material[j]
                     r_eff = ri * rj / sum_r
                     m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
-                    # relative velocity at the contact: arms -R_i n (on i) and +R_j n (on j)
-                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
-                    bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], nx, ny, nz)
-                    dsx = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
-                    dsy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
-                    dsz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
-                    ax, ay, az = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
-                    bx, by, bz = cross3(spin_pred[j, 0], spin_pred[j, 1], spin_pred[j, 2], nx, ny, nz)
-                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ri * ax - rj * bx
-                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ri * ay - rj * by
-                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - ri * az - rj * bz
+                    # relative velocity at the contact: arms -R_i n (on i) and +R_j n (on j),
+                    # so v_i - v_j - (R_i w_i + R_j w_j) x n
+                    wx = ri * spin[i, 0] + rj * spin[j, 0]
+                    wy = ri * spin[i, 1] + rj * spin[j, 1]
+                    wz = ri * spin[i, 2] + rj * spin[j, 2]
+                    dvx = velocity[i, 0] - velocity[j, 0]
+                    dvy = velocity[i, 1] - velocity[j, 1]
+                    dvz = velocity[i, 2] - velocity[j, 2]
+                    ax, ay, az = cross3(wx, wy, wz, nx, ny, nz)
+                    dsx = (dvx - ax) * dt
+                    dsy = (dvy - ay) * dt
+                    dsz = (dvz - az) * dt
+                    ax, ay, az = cross3(ri * spin_pred[i, 0] + rj * spin_pred[j, 0],
+                                        ri * spin_pred[i, 1] + rj * spin_pred[j, 1],
+                                        ri * spin_pred[i, 2] + rj * spin_pred[j, 2], nx, ny, nz)
+                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ax
+                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ay
+                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - az
                     psx = 0.0
                     psy = 0.0
                     psz = 0.0
@@ -465,11 +491,10 @@ def build_contact_pass(spec: ContactSpec):
                                    psx, psy, psz)
                     if LEDGER:
                         pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
-                        ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
-                        bx, by, bz = cross3(spin[j, 0], spin[j, 1], spin[j, 2], pnx, pny, pnz)
-                        dox = (velocity[i, 0] - velocity[j, 0] - ri * ax - rj * bx) * dt
-                        doy = (velocity[i, 1] - velocity[j, 1] - ri * ay - rj * by) * dt
-                        doz = (velocity[i, 2] - velocity[j, 2] - ri * az - rj * bz) * dt
+                        ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
+                        dox = (dvx - ax) * dt
+                        doy = (dvy - ay) * dt
+                        doz = (dvz - az) * dt
                         d_nd, d_td, d_fr, d_se = pp_inc(
                             pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                             nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
@@ -481,12 +506,12 @@ def build_contact_pass(spec: ContactSpec):
                         l_td += d_td
                         l_fr += d_fr
                         if PER_PARTICLE:
-                            dissipation[c, i, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                            dissipation[c, j, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                            dissipation[c, i, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                            dissipation[c, j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                            dissipation[c, i, PP_FRICTION] += 0.5 * d_fr
-                            dissipation[c, j, PP_FRICTION] += 0.5 * d_fr
+                            e_nd += 0.5 * d_nd
+                            e_td += 0.5 * d_td
+                            e_fr += 0.5 * d_fr
+                            share[j, PP_NORMAL_DAMPING] += 0.5 * d_nd
+                            share[j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
+                            share[j, PP_FRICTION] += 0.5 * d_fr
                     if PP_HIST:
                         hist[p, H_FT] = nsx
                         hist[p, H_FT + 1] = nsy
@@ -496,24 +521,24 @@ def build_contact_pass(spec: ContactSpec):
                     fx = fn * nx + ftx
                     fy = fn * ny + fty
                     fz = fn * nz + ftz
-                    force[i, 0] += fx
-                    force[i, 1] += fy
-                    force[i, 2] += fz
+                    fix += fx
+                    fiy += fy
+                    fiz += fz
                     force[j, 0] -= fx
                     force[j, 1] -= fy
                     force[j, 2] -= fz
                     if PP_TANG:
                         # torque on i: (-R_i n) x F_t; on j: (+R_j n) x (-F_t)
                         qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
-                        torque[i, 0] -= ri * qx
-                        torque[i, 1] -= ri * qy
-                        torque[i, 2] -= ri * qz
+                        qix += qx
+                        qiy += qy
+                        qiz += qz
                         torque[j, 0] -= rj * qx
                         torque[j, 1] -= rj * qy
                         torque[j, 2] -= rj * qz
                     if ROLLING:
                         s = table[mi, mj, P_MUR] * fn_el
-                        roll[i] += s
+                        rolli += s
                         roll[j] += s
                     ratio = overlap / (ri if ri < rj else rj)
                     if not (ratio <= max_ov):
@@ -534,6 +559,20 @@ def build_contact_pass(spec: ContactSpec):
                         rec[p, R_FT + 2] = ftz
                         rec[p, R_OVERLAP] = overlap
                         rec[p, R_SLIDING] = 1.0 if sliding else 0.0
+                force[i, 0] += fix
+                force[i, 1] += fiy
+                force[i, 2] += fiz
+                if PP_TANG:
+                    torque[i, 0] -= ri * qix
+                    torque[i, 1] -= ri * qiy
+                    torque[i, 2] -= ri * qiz
+                if ROLLING:
+                    roll[i] += rolli
+                if PER_PARTICLE:
+                    share[i, PP_NORMAL_DAMPING] += e_nd
+                    share[i, PP_TANGENTIAL_DAMPING] += e_td
+                    share[i, PP_FRICTION] += e_fr
+                    share[i, PP_SEPARATION] += e_sep
             # ---------------------------------------------------------- sphere-wall
             for q in range(wchunk_lo[c], wchunk_hi[c]):
                 i = wpair_i[q]
@@ -580,10 +619,10 @@ def build_contact_pass(spec: ContactSpec):
                                 l_fr += d_fr
                                 l_sep += released
                                 if PER_PARTICLE:
-                                    dissipation[c, i, PP_NORMAL_DAMPING] += d_nd
-                                    dissipation[c, i, PP_TANGENTIAL_DAMPING] += d_td
-                                    dissipation[c, i, PP_FRICTION] += d_fr
-                                    dissipation[c, i, PP_SEPARATION] += released
+                                    share[i, PP_NORMAL_DAMPING] += d_nd
+                                    share[i, PP_TANGENTIAL_DAMPING] += d_td
+                                    share[i, PP_FRICTION] += d_fr
+                                    share[i, PP_SEPARATION] += released
                             for k in range(WIDTH):
                                 whist[q, k] = 0.0
                             wtouch[q] = 0
@@ -639,9 +678,9 @@ def build_contact_pass(spec: ContactSpec):
                     l_td += d_td
                     l_fr += d_fr
                     if PER_PARTICLE:
-                        dissipation[c, i, PP_NORMAL_DAMPING] += d_nd
-                        dissipation[c, i, PP_TANGENTIAL_DAMPING] += d_td
-                        dissipation[c, i, PP_FRICTION] += d_fr
+                        share[i, PP_NORMAL_DAMPING] += d_nd
+                        share[i, PP_TANGENTIAL_DAMPING] += d_td
+                        share[i, PP_FRICTION] += d_fr
                 if PW_HIST:
                     whist[q, H_FT] = nsx
                     whist[q, H_FT + 1] = nsy
