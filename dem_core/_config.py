@@ -1,7 +1,12 @@
 """Compilation settings, in one place.
 
-``fastmath`` stays off for every kernel that feeds the energy ledger: re-association changes
-results bit for bit between builds and breaks reproducibility of the closure residual.
+Floating point: of LLVM's fast-math flags only ``contract`` is on (a * b + c may become one
+fused multiply-add, rounded once). It is deterministic for a given machine code, so a run stays
+bitwise reproducible for a given CPU and number of chunks, and it makes the step loop about 5 %
+faster (dense_11700, one thread, lockstep against the strict build). Re-association,
+reciprocal approximations and the no-NaN/no-Inf assumptions stay off: they change results
+between builds, would break the reproducibility of the closure residual, and would let the
+watchdog miss a NaN.
 
 Caching. Module-level leaf kernels are cached on disk (``cache=True``); kernels composed by a
 factory never are (Numba keys its cache by qualified name and line, so the specialisations of
@@ -18,7 +23,7 @@ import hashlib
 import os
 import shutil
 
-FASTMATH = False
+FASTMATH = {"contract"}
 CACHE = os.environ.get("GRAINLAB_NO_CACHE", "0") != "1"
 
 

@@ -85,7 +85,7 @@ class Protocol:
     """How long each configuration runs (all in steps)."""
 
     warmup: int = 200          # steps before timing (after the construction's compile)
-    repeats: int = 5           # timed advance() calls; the median is reported
+    repeats: int = 7           # timed advance() calls; the median is reported
     steps: int = 500           # steps per timed call
     split_blocks: int = 4      # blocks of (advance(split_steps) timed, split_steps pass calls)
     split_steps: int = 50

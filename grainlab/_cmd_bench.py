@@ -35,7 +35,7 @@ def register(subparsers):
     p.add_argument("--ledger", type=_words, default=["on", "off"], metavar="on,off",
                    help="ledger modes (default on,off)")
     p.add_argument("--warmup", type=int, default=200, help="warm-up steps (default 200)")
-    p.add_argument("--repeats", type=int, default=5, help="timed runs per configuration (default 5)")
+    p.add_argument("--repeats", type=int, default=7, help="timed runs per configuration (default 7)")
     p.add_argument("--steps", type=int, default=500, help="steps per timed run (default 500)")
     p.add_argument("--no-compile-probe", action="store_true",
                    help="skip the cold/warm Numba-cache time-to-first-step probes")
@@ -76,7 +76,7 @@ def _command(args) -> str:
         parts += ["--threads", ",".join(map(str, args.threads))]
     if args.ledger != ["on", "off"]:
         parts += ["--ledger", ",".join(args.ledger)]
-    for name, default in (("warmup", 200), ("repeats", 5), ("steps", 500)):
+    for name, default in (("warmup", 200), ("repeats", 7), ("steps", 500)):
         if getattr(args, name) != default:
             parts += [f"--{name}", str(getattr(args, name))]
     if args.no_compile_probe:
