@@ -1,0 +1,120 @@
+"""Property-based tests of the leaf contact laws (hypothesis): invariants that must hold for
+every input, not only for the hand-picked cases of test_kernels.py."""
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dem_core._math import rotate_rescale_tangent
+from dem_core.contact.normal import hertz_energy, hertz_force
+from dem_core.contact.rolling import rolling_projection
+from dem_core.contact.tangential import coulomb_force, mindlin_update
+
+PROFILE = settings(max_examples=300, deadline=None)
+
+
+def magnitudes(lo, hi, signed=True):
+    """0 or a float of magnitude in [lo, hi]: the physical range of a contact quantity (values
+    near 1e-300 would only test the underflow of the test's own norms)."""
+    mag = st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+    values = st.one_of(mag, mag.map(lambda x: -x)) if signed else mag
+    return st.one_of(st.just(0.0), values)
+
+
+component = magnitudes(1e-12, 1e3)
+vector = st.tuples(component, component, component)
+small = magnitudes(1e-15, 1e-4)
+displacement = st.tuples(small, small, small)
+positive = st.floats(1e-6, 1e9, allow_nan=False, allow_infinity=False)
+cap_value = magnitudes(1e-9, 1e3, signed=False)
+
+
+def norm(v):
+    return math.sqrt(sum(c * c for c in v))
+
+
+@PROFILE
+@given(spring=vector, kt=positive, du=displacement, cap=cap_value)
+def test_mindlin_spring_obeys_coulomb_and_books_nonnegative_slip(spring, kt, du, cap):
+    fx, fy, fz, slip, sliding = mindlin_update(*spring, kt, *du, cap)
+    trial = [spring[k] - kt * du[k] for k in range(3)]
+    new = (fx, fy, fz)
+    # the kernel may fuse the multiply-add (one rounding): compare at the scale of its terms
+    scale = 1e-12 * (norm(spring) + kt * norm(du))
+    assert slip >= 0.0
+    if sliding:
+        # scaled back along the trial force onto the Coulomb circle; the slip work is the force
+        # times the slip displacement (|trial| - cap) / kt
+        assert norm(trial) >= cap - scale
+        assert math.isclose(norm(new), cap, rel_tol=1e-12, abs_tol=1e-300)
+        assert math.isclose(slip, cap * (norm(trial) - cap) / kt, rel_tol=1e-9,
+                            abs_tol=cap * scale / kt + 1e-300)
+        if cap > 0:
+            assert np.dot(new, trial) >= 0.0
+    else:
+        assert np.allclose(new, trial, rtol=0.0, atol=scale + 1e-300) and slip == 0.0
+        assert norm(new) <= cap * (1 + 1e-12)
+
+
+@PROFILE
+@given(v=vector, ct=magnitudes(1e-9, 1e6, signed=False), cap=cap_value)
+def test_coulomb_force_opposes_slip_and_never_exceeds_either_limit(v, ct, cap):
+    fx, fy, fz, sliding = coulomb_force(*v, ct, cap)
+    f = (fx, fy, fz)
+    assert np.dot(f, v) <= 0.0                       # it dissipates, never drives
+    assert norm(f) <= cap * (1 + 1e-12) + 1e-300
+    assert norm(f) <= ct * norm(v) * (1 + 1e-12) + 1e-300
+    if norm(f) > 0:
+        # antiparallel to v
+        cosine = np.dot(f, v) / (norm(f) * norm(v))
+        assert cosine < -1 + 1e-9
+
+
+@PROFILE
+@given(f=vector, n0=vector, turn=st.tuples(*[st.floats(-0.5, 0.5)] * 3))
+def test_rotated_spring_lies_in_the_new_tangent_plane_with_its_length(f, n0, turn):
+    # a stored spring lies in the old tangent plane (normal n0); the normal then turns by up to
+    # ~0.9 rad (a step turns it by far less)
+    if norm(n0) < 1e-3:
+        return
+    n0 = np.array(n0) / norm(n0)
+    f = np.array(f) - np.dot(f, n0) * n0
+    n = n0 + np.array(turn)
+    n /= np.linalg.norm(n)
+    g = rotate_rescale_tangent(*f, *n)
+    size = np.linalg.norm(f)
+    if g == (0.0, 0.0, 0.0):
+        # dropped only when the spring is zero or (numerically) along the new normal
+        assert size == 0.0 or np.linalg.norm(np.cross(f, n)) <= 1e-14 * size
+        return
+    assert abs(np.dot(g, n)) <= 1e-12 * size
+    assert math.isclose(np.linalg.norm(g), size, rel_tol=1e-12)
+    # a spring already in the plane keeps its direction
+    h = rotate_rescale_tangent(*g, *n)
+    assert np.allclose(h, g, rtol=1e-12, atol=1e-12 * size)
+
+
+@PROFILE
+@given(w=vector, strength=st.floats(0.0, 1e-2, allow_nan=False),
+       inertia=st.floats(1e-12, 1e-6), dt=st.floats(1e-9, 1e-5))
+def test_rolling_friction_slows_the_spin_without_reversing_it(w, strength, inertia, dt):
+    nwx, nwy, nwz, mx, my, mz = rolling_projection(*w, strength, inertia, dt)
+    nw = (nwx, nwy, nwz)
+    assert norm(nw) <= norm(w) * (1 + 1e-15)
+    assert np.dot(nw, w) >= 0.0                      # same direction or stopped
+    assert np.dot((mx, my, mz), w) <= 0.0            # the torque dissipates
+    # the torque never exceeds the strength S (|M| = I |dw| / dt <= S), up to the rounding of
+    # the spin difference it is computed from (a few ulp of |w|, times I / dt)
+    rounding = 4 * np.finfo(float).eps * norm(w) * inertia / dt
+    assert norm((mx, my, mz)) <= strength * (1 + 1e-12) + rounding
+
+
+@PROFILE
+@given(overlap=st.floats(1e-12, 1e-4), r_eff=st.floats(1e-5, 1e-2), e_eff=positive)
+def test_hertz_energy_is_two_fifths_force_times_overlap(overlap, r_eff, e_eff):
+    # E = 8/15 E* sqrt(R) d^(5/2) and F = 4/3 E* sqrt(R) d^(3/2): E = 2/5 F d for every contact
+    s = math.sqrt(r_eff * overlap)
+    force = hertz_force(overlap, s, e_eff)
+    assert force > 0.0
+    assert math.isclose(hertz_energy(overlap, s, e_eff), 0.4 * force * overlap, rel_tol=1e-12)
