@@ -1,6 +1,7 @@
 """Property-based tests of the leaf contact laws (hypothesis): invariants that must hold for
 every input, not only for the hand-picked cases of test_kernels.py."""
 import math
+import os
 
 import numpy as np
 from hypothesis import given, settings
@@ -11,7 +12,10 @@ from dem_core.contact.normal import hertz_energy, hertz_force
 from dem_core.contact.rolling import rolling_projection
 from dem_core.contact.tangential import coulomb_force, mindlin_update
 
-PROFILE = settings(max_examples=300, deadline=None)
+# derandomize: `make test` draws the same examples every run (a failure is reproducible, never
+# a flake); GRAINLAB_HYPOTHESIS_EXAMPLES=5000 explores further
+PROFILE = settings(max_examples=int(os.environ.get("GRAINLAB_HYPOTHESIS_EXAMPLES", "300")),
+                   deadline=None, derandomize=os.environ.get("GRAINLAB_HYPOTHESIS_EXAMPLES") is None)
 
 
 def magnitudes(lo, hi, signed=True):
@@ -79,7 +83,10 @@ def test_rotated_spring_lies_in_the_new_tangent_plane_with_its_length(f, n0, tur
     if norm(n0) < 1e-3:
         return
     n0 = np.array(n0) / norm(n0)
+    raw = norm(f)
     f = np.array(f) - np.dot(f, n0) * n0
+    if np.linalg.norm(f) <= 1e-6 * raw:
+        return                       # f was along n0: what is left is round-off, not a spring
     n = n0 + np.array(turn)
     n /= np.linalg.norm(n)
     g = rotate_rescale_tangent(*f, *n)
