@@ -27,8 +27,8 @@ from numba import njit
 
 from . import neighbors as nb
 from ._config import FASTMATH
-from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, W_FEL, W_FN, W_FT,
-                            W_K, W_NC, ContactSpec, build_contact_pass)
+from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC,
+                            W_FEL, W_FN, W_FT, W_K, W_NC, ContactSpec, build_contact_pass)
 from .errors import SceneError, SimulationError
 from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
 from .walls import MOTION_MODES
@@ -173,8 +173,7 @@ def build_stepper(spec: ContactSpec):
                          W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
                          table, dt, sample, record, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
                          K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
-                         K.acc_wall,
-                         K.ledger, K.state, K.diag, K.dissipation)
+                         K.acc_wall, K.ledger, K.state, K.diag, K.dissipation)
             if n_chunks > 1:
                 reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
                               K.span_hi)
@@ -592,8 +591,7 @@ class Simulation:
                            W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
                            self.table, 0.0, True, True, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
                            K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
-                         K.acc_wall,
-                           K.ledger, K.state, K.diag, K.dissipation)
+                           K.acc_wall, K.ledger, K.state, K.diag, K.dissipation)
         if K.chunk_lo.shape[0] > 1:
             reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling, K.chunk_lo,
                           K.span_hi)

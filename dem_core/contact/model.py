@@ -334,6 +334,16 @@ def build_contact_pass(spec: ContactSpec):
         if HAS_SL:
             h[p, H_SL] = 1.0 if sliding else 0.0
 
+    @njit(fastmath=FASTMATH, inline="always")
+    def add_share(share, k, d_nd, d_td, d_fr, released, separated):
+        """Book dissipation into particle k's share (energy maps); ``separated`` (a constant at
+        each call site) adds the spring work released at separation."""
+        share[k, PP_NORMAL_DAMPING] += d_nd
+        share[k, PP_TANGENTIAL_DAMPING] += d_td
+        share[k, PP_FRICTION] += d_fr
+        if separated:
+            share[k, PP_SEPARATION] += released
+
     @njit(parallel=spec.parallel, fastmath=FASTMATH)
     def contact_pass(position, velocity, velocity_pred, spin, spin_pred, radius, mass, material,
                      row_start, pair_j, hist, touch, rec,
@@ -440,10 +450,8 @@ def build_contact_pass(spec: ContactSpec):
                                         e_td += 0.5 * d_td
                                         e_fr += 0.5 * d_fr
                                         e_sep += 0.5 * released
-                                        share[j, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                                        share[j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                                        share[j, PP_FRICTION] += 0.5 * d_fr
-                                        share[j, PP_SEPARATION] += 0.5 * released
+                                        add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr,
+                                                  0.5 * released, True)
                                 for k in range(WIDTH):
                                     hist[p, k] = 0.0
                                 touch[p] = 0
@@ -509,9 +517,7 @@ def build_contact_pass(spec: ContactSpec):
                             e_nd += 0.5 * d_nd
                             e_td += 0.5 * d_td
                             e_fr += 0.5 * d_fr
-                            share[j, PP_NORMAL_DAMPING] += 0.5 * d_nd
-                            share[j, PP_TANGENTIAL_DAMPING] += 0.5 * d_td
-                            share[j, PP_FRICTION] += 0.5 * d_fr
+                            add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.0, False)
                     if PP_HIST:
                         hist[p, H_FT] = nsx
                         hist[p, H_FT + 1] = nsy
@@ -569,10 +575,7 @@ def build_contact_pass(spec: ContactSpec):
                 if ROLLING:
                     roll[i] += rolli
                 if PER_PARTICLE:
-                    share[i, PP_NORMAL_DAMPING] += e_nd
-                    share[i, PP_TANGENTIAL_DAMPING] += e_td
-                    share[i, PP_FRICTION] += e_fr
-                    share[i, PP_SEPARATION] += e_sep
+                    add_share(share, i, e_nd, e_td, e_fr, e_sep, True)
             # ---------------------------------------------------------- sphere-wall
             for q in range(wchunk_lo[c], wchunk_hi[c]):
                 i = wpair_i[q]
@@ -619,10 +622,7 @@ def build_contact_pass(spec: ContactSpec):
                                 l_fr += d_fr
                                 l_sep += released
                                 if PER_PARTICLE:
-                                    share[i, PP_NORMAL_DAMPING] += d_nd
-                                    share[i, PP_TANGENTIAL_DAMPING] += d_td
-                                    share[i, PP_FRICTION] += d_fr
-                                    share[i, PP_SEPARATION] += released
+                                    add_share(share, i, d_nd, d_td, d_fr, released, True)
                             for k in range(WIDTH):
                                 whist[q, k] = 0.0
                             wtouch[q] = 0
@@ -678,9 +678,7 @@ def build_contact_pass(spec: ContactSpec):
                     l_td += d_td
                     l_fr += d_fr
                     if PER_PARTICLE:
-                        share[i, PP_NORMAL_DAMPING] += d_nd
-                        share[i, PP_TANGENTIAL_DAMPING] += d_td
-                        share[i, PP_FRICTION] += d_fr
+                        add_share(share, i, d_nd, d_td, d_fr, 0.0, False)
                 if PW_HIST:
                     whist[q, H_FT] = nsx
                     whist[q, H_FT + 1] = nsy
