@@ -19,7 +19,9 @@ Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
 * compile time: ``Simulation.compile_seconds`` of every configuration, and the time to the
   first step of a fresh process with an empty Numba cache (``NUMBA_CACHE_DIR`` set to a new
   directory) and with that cache warm;
-* the per-particle cost at ~3,000 / 11,700 / 100,000 (and optionally 1,000,000) particles.
+* the per-particle cost at ~3,000 / 11,700 / 100,000 (and optionally 1,000,000) particles,
+  and the same for copies of the reference packings that first ran ``SETTLE_STEPS`` steps of
+  the benchmark's law (nearly equal contact density; ``settle_state``), 1 thread.
 
 Fair ratios on a noisy, shared machine: the ledger modes of one thread count live in one worker
 process (``python -m dem_core.bench worker ...``) and are advanced in lockstep (the same number
@@ -70,6 +72,7 @@ GRAVITY = (0.0, 0.0, -9.81)
 REFERENCE_FILES = ("dense_3000.csv", "dense_11700.csv")
 ACCEPTANCE_STATE = "dense_11700"
 TILE_SOURCE = "dense_11700.csv"
+SETTLE_STEPS = 20000       # steps the settled copies of the reference packings run first
 ACCEPTANCE = {"one_thread_mps": 6.0, "two_thread_mps": 10.0, "ledger_overhead": 0.25,
               "scaling_ratio": 1.5}
 LIGGGHTS = {"one_thread_mps": (5.1, 5.9), "two_thread_mps": (8.7, 9.9)}
@@ -200,7 +203,8 @@ def tile_state(state: dict, nx: int, ny: int, method: str = "mirror") -> dict:
            "radius": np.tile(state["radius"], reps),
            "velocity": np.ascontiguousarray(np.concatenate(vel)),
            "spin": np.ascontiguousarray(np.concatenate(spin)),
-           "box": (nx * lx, ny * ly, lz), "tiles": (nx, ny), "tiling": method}
+           "box": (nx * lx, ny * ly, lz), "tiles": (nx, ny), "tiling": method,
+           "settled": state.get("settled")}
     out["seam_contacts"] = seam_overlaps(out, lx, ly)
     return out
 
@@ -236,6 +240,29 @@ def tiles_for(target: int, n_source: int) -> tuple:
     """The square tiling (k, k) whose particle count is closest to ``target``."""
     k = max(1, int(round(math.sqrt(target / n_source))))
     return k, k
+
+
+def settle_state(state: dict, steps: int) -> dict:
+    """The state after ``steps`` steps of the benchmark's own law (1 thread, ledger off).
+
+    The reference packings are not at rest under this law: in the first few thousand steps
+    dense_3000 loses half its contacts and dense_11700 gains a fifth, and both then climb
+    towards about two contacts per particle. A per-particle cost compared across the raw files
+    therefore mixes the size with the contact density; after ``SETTLE_STEPS`` steps both
+    reference packings hold about 1.9-2.0 contacts per particle, so their costs (and that of the
+    settled 11,700 packing tiled) compare the size alone. Positions, velocities and spins are
+    carried over; tangential spring history is not (it is rebuilt within a few steps).
+    """
+    sim = build_simulation(state, threads=1, ledger="off")
+    sim.advance(int(steps))
+    d = sim.state_by_id()
+    e = sim.energies()
+    n = int(state["position"].shape[0])
+    return dict(state, name=f"{state['name']}_settled{int(steps)}",
+                position=np.ascontiguousarray(d["position"]),
+                velocity=np.ascontiguousarray(d["velocity"]),
+                spin=np.ascontiguousarray(d["spin"]), settled=int(steps),
+                settled_contacts_per_particle=float(e["contacts"] + e["wall_contacts"]) / n)
 
 
 def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
@@ -505,7 +532,7 @@ def _not_measured(state, n, keys, reason, log, gate, others=None) -> dict:
     return {"name": state["name"], "source": state["source"], "particles": n,
             "box": list(state["box"]), "tiles": list(state["tiles"]),
             "seam_contacts": state.get("seam_contacts", 0), "tiling": state.get("tiling"),
-            "split_error": None, "output": None, "configs": {},
+            "settled": state.get("settled"), "split_error": None, "output": None, "configs": {},
             "not_measured": {"configs": keys, "reason": reason},
             "load_average_start": _loadavg(), "load_average_end": _loadavg(),
             "other_load_cpus": others, "discarded_rounds": gate.discarded,
@@ -616,7 +643,7 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
               "allowed_other_load_cpus": gate.allowed,
               "box": list(state["box"]), "tiles": list(state["tiles"]),
               "seam_contacts": state.get("seam_contacts", 0), "tiling": state.get("tiling"),
-              "split_error": split_error,
+              "settled": state.get("settled"), "split_error": split_error,
               "output": output, "configs": {}}
     for cfg in configs:
         k = cfg.key
@@ -787,13 +814,21 @@ def git_state() -> dict:
 
 
 # ---------------------------------------------------------------------------- worker processes
-def _worker_main(job_path: str, out_path: str) -> int:
-    with open(job_path) as fh:
-        job = json.load(fh)
+def _job_state(job: dict) -> dict:
+    """The state a job measures: the file, settled if asked, then tiled if asked."""
     st = load_state(job["state"])
+    if job.get("settle"):
+        st = settle_state(st, job["settle"])
     if job.get("tiles"):
         nx, ny = job["tiles"]
         st = tile_state(st, nx, ny, job.get("tiling", "mirror"))
+    return st
+
+
+def _worker_main(job_path: str, out_path: str) -> int:
+    with open(job_path) as fh:
+        job = json.load(fh)
+    st = _job_state(job)
     configs = [Config(**c) for c in job["configs"]]
     proto = Protocol(**job["protocol"])
     fingerprint = solver_fingerprint()
@@ -847,6 +882,7 @@ def _run_worker(job: dict, env_extra: dict, log) -> tuple:
 class BenchOptions:
     states: list = field(default_factory=list)        # state files; empty: the reference files
     tiled: list = field(default_factory=lambda: [100000])   # target particle counts by tiling
+    settle: int = SETTLE_STEPS            # settled copies of the reference packings (0: none), 1 thread
     tiling: str = "mirror"                # "mirror" | "shift" (see tile_state)
     threads: list = field(default_factory=lambda: [1, 2])
     ledger: list = field(default_factory=lambda: ["on", "off"])
@@ -865,7 +901,7 @@ class BenchOptions:
 
 # keys of a worker's result that describe the state (the rest describes the worker's run)
 _STATE_KEYS = ("name", "source", "particles", "box", "tiles", "seam_contacts", "tiling",
-               "split_error", "output", "configs")
+               "settled", "split_error", "output", "configs")
 
 
 def run_benchmark(opts: BenchOptions, log=None) -> dict:
@@ -894,6 +930,17 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
     for target in opts.tiled:
         n_src = sum(1 for _ in _data_rows(tile_src))
         jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)), "target": int(target)})
+    if opts.settle and 1 in opts.threads:
+        # the same sizes at (nearly) the same contact density: see settle_state
+        for s in states:
+            if os.path.basename(s) in REFERENCE_FILES:
+                jobs.append({"state": s, "tiles": None, "settle": int(opts.settle)})
+        for target in opts.tiled:
+            if int(target) > 500000:       # the million-particle state is timed unsettled only
+                continue
+            n_src = sum(1 for _ in _data_rows(tile_src))
+            jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)),
+                         "target": int(target), "settle": int(opts.settle)})
     # plan: per state, one worker per thread count (the ledger modes of one thread count are
     # interleaved in lockstep; a 1-thread run never shares its process with a thread pool).
     # All 1-thread workers run first: a busy machine can spare one core more often than two.
@@ -904,12 +951,14 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
         large = n_est > 500000
         proto = opts.large_protocol if (large and opts.large_protocol is not None) else opts.protocol
         modes = opts.large_ledger if (large and opts.large_ledger) else opts.ledger
-        label = name if not job["tiles"] else f"{name}_{opts.tiling}{job['tiles'][0]}x{job['tiles'][1]}"
+        label = name + (f"_settled{job['settle']}" if job.get("settle") else "")
+        if job["tiles"]:
+            label += f"_{opts.tiling}{job['tiles'][0]}x{job['tiles'][1]}"
         groups = []
-        for t in opts.threads:
+        for t in ([1] if job.get("settle") else opts.threads):
             configs = [Config(t, led) for led in modes]
             if (t == 1 and opts.particle_energy_split and name == ACCEPTANCE_STATE
-                    and not job["tiles"] and "on" in modes):
+                    and not job["tiles"] and not job.get("settle") and "on" in modes):
                 configs.append(Config(1, "on-nopp"))
             groups.append((t, configs))
         plans.append({"job": job, "name": name, "label": label, "n_est": n_est, "proto": proto,
@@ -936,9 +985,7 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
             continue
         proto_w = Protocol(**dict(asdict(proto), max_wait_total=left, abort_when_busy=opts.skip_when_busy))
         if opts.in_process:
-            st = load_state(job["state"])
-            if job["tiles"]:
-                st = tile_state(st, *job["tiles"], opts.tiling)
+            st = _job_state(dict(job, tiling=opts.tiling))
             t0 = time.perf_counter()
             res = measure_state(st, configs, proto_w, log)
             res["dispatch_overhead_seconds"] = _dispatch_overhead()
@@ -947,7 +994,8 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
             wall = time.perf_counter() - t0
         else:
             job_full = {"kind": "state", "state": job["state"], "tiles": job["tiles"], "tiling": opts.tiling,
-                        "configs": [asdict(c) for c in configs], "protocol": asdict(proto_w)}
+                        "settle": job.get("settle"), "configs": [asdict(c) for c in configs],
+                        "protocol": asdict(proto_w)}
             res, wall = _run_worker(job_full, dict(env, NUMBA_NUM_THREADS=str(t)), log)
         res["worker_seconds"] = wall
         res["wait_quiet"] = quiet
@@ -971,7 +1019,8 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
         if merged is None:                       # nothing measured for this state
             merged = {"name": pl["label"], "source": job["state"], "particles": pl["n_est"], "box": None,
                       "tiles": job["tiles"] or [1, 1], "seam_contacts": None,
-                      "tiling": opts.tiling if job["tiles"] else None, "split_error": None,
+                      "tiling": opts.tiling if job["tiles"] else None,
+                      "settled": job.get("settle"), "split_error": None,
                       "output": None, "configs": {}, "workers": []}
         # configurations in a fixed order (threads, then ledger mode as requested)
         order = [c.key for _t, cs in pl["groups"] for c in cs]
@@ -1104,12 +1153,17 @@ def summarize(out: dict) -> dict:
                 table[key] = {"points": pts, "ratio_max_min": max(costs) / min(costs)}
         return table
 
-    summ["scaling"] = ratios("ns_per_particle_step", states)
+    raw = [s for s in states if not s.get("settled")]
+    summ["scaling"] = ratios("ns_per_particle_step", raw)
     summ["scaling_ratio"] = summ["scaling"].get("t1-on", {}).get("ratio_max_min")
-    summ["scaling_per_contact"] = ratios("ns_per_contact_step", states)
+    summ["scaling_per_contact"] = ratios("ns_per_contact_step", raw)
     # the same local structure at every N: the acceptance packing and its tiled copies
-    same = [s for s in states if s["name"].startswith(ACCEPTANCE_STATE)]
+    same = [s for s in raw if s["name"].startswith(ACCEPTANCE_STATE)]
     summ["scaling_same_structure"] = ratios("ns_per_particle_step", same)
+    # the same sizes at (nearly) the same contact density: the settled copies
+    settled = [s for s in states if s.get("settled")]
+    summ["scaling_settled"] = ratios("ns_per_particle_step", settled)
+    summ["scaling_settled_ratio"] = summ["scaling_settled"].get("t1-on", {}).get("ratio_max_min")
     return summ
 
 
@@ -1186,6 +1240,14 @@ def render_markdown(out: dict) -> str:
     lines.append(f"| cost per particle-step, max/min over N = {', '.join(f'{n:,}' for n, _ in npts) or 'n/a'} "
                  f"(1 thread, ledger on) | <= {t['scaling_ratio']} | {_fmt(sr)} | - | "
                  f"{_verdict(None if sr is None else sr <= t['scaling_ratio'])} |")
+    ssr = s.get("scaling_settled_ratio")
+    spts = s.get("scaling_settled", {}).get("t1-on", {}).get("points", [])
+    settle_steps = next((x["settled"] for x in out["states"] if x.get("settled")), None)
+    if spts:
+        lines.append(f"| the same at nearly equal contact density: the reference packings settled "
+                     f"{settle_steps:,} steps first, N = {', '.join(f'{n:,}' for n, _ in spts)} "
+                     f"(1 thread, ledger on; see Scaling) | <= {t['scaling_ratio']} | {_fmt(ssr)} | - | "
+                     f"{_verdict(None if ssr is None else ssr <= t['scaling_ratio'])} |")
     # ---------------------------------------------------------------- throughput
     lines += ["", "## Throughput", "",
               "Median (min-max) of the timed `advance()` calls. Contacts are counted at the sample "
@@ -1304,16 +1366,23 @@ def render_markdown(out: dict) -> str:
     for label, table, unit in (("per particle-step", s.get("scaling", {}), ""),
                                ("per particle-step, same structure (the 11,700 packing and its tiles)",
                                 s.get("scaling_same_structure", {}), ""),
-                               ("per contact-step", s.get("scaling_per_contact", {}), "")):
+                               ("per contact-step", s.get("scaling_per_contact", {}), ""),
+                               ("per particle-step, reference packings settled first (nearly equal "
+                                "contact density)", s.get("scaling_settled", {}), "")):
         for key, sc in table.items():
             by_n = dict((n, c) for n, c in sc["points"])
-            target = "<= 1.5" if (key == "t1-on" and table is s.get("scaling")) else ""
+            target = ("<= 1.5" if (key == "t1-on" and (table is s.get("scaling")
+                                                       or table is s.get("scaling_settled"))) else "")
             lines.append(f"| {key}, {label} | " + " | ".join(_fmt(by_n.get(n), 0, " ns") for n in sizes)
                          + f" | {sc['ratio_max_min']:.2f} | {target} |")
     lines += ["", "Contacts per particle differ between the states (see Throughput: the reference "
               "packings are not at rest under the benchmark's contact law and their contact numbers "
               "drift during the run), so the per-particle cost mixes size effects with contact "
-              "density; the same-structure and per-contact rows separate the two."]
+              "density; the same-structure, per-contact and settled rows separate the two. The "
+              "settled rows time copies of the reference packings that first ran the benchmark's "
+              "own law for a fixed number of steps (1 thread, ledger off; `--settle`), after which "
+              "both hold nearly the same number of contacts per particle (Throughput, *_settled* "
+              "states), and the settled 11,700 packing mirror-tiled to the large size."]
     # ---------------------------------------------------------------- compile
     all_keys = []
     for st in out["states"]:

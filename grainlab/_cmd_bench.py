@@ -25,6 +25,11 @@ def register(subparsers):
     p.add_argument("--tiled", action="append", type=int, default=None, metavar="N",
                    help="also a tiled copy of dense_11700 with about N particles (repeatable; default 100000)")
     p.add_argument("--no-tiled", action="store_true", help="no tiled states")
+    p.add_argument("--settle", type=int, default=None, metavar="STEPS",
+                   help="also time settled copies of the reference packings (and of the tiled "
+                        "state), run STEPS steps of the benchmark's law first, 1 thread: the "
+                        "sizes at nearly equal contact density (default 20000; 0: none; "
+                        "--quick: none)")
     p.add_argument("--tiling", choices=("mirror", "shift"), default="mirror",
                    help="how tiled states are made: mirror images across each seam (default; keeps "
                         "the packing's lateral confinement) or plain shifted copies (free seams)")
@@ -66,6 +71,8 @@ def _command(args) -> str:
         parts += ["--state", s]
     if args.no_tiled:
         parts.append("--no-tiled")
+    if args.settle is not None:
+        parts += ["--settle", str(args.settle)]
     for n in args.tiled or []:
         parts += ["--tiled", str(n)]
     if args.tiling != "mirror":
@@ -127,7 +134,13 @@ def cmd_bench(args):
     tiled = [] if args.no_tiled else list(args.tiled or [100000])
     if args.million:
         tiled.append(1000000)
-    opts = BenchOptions(states=list(args.state), tiled=tiled, threads=list(args.threads),
+    from dem_core.bench import SETTLE_STEPS
+
+    settle = args.settle if args.settle is not None else (0 if args.quick else SETTLE_STEPS)
+    if settle < 0:
+        print(f"grainlab bench: --settle {settle}: expected a number of steps >= 0", file=sys.stderr)
+        return 2
+    opts = BenchOptions(states=list(args.state), tiled=tiled, settle=settle, threads=list(args.threads),
                         ledger=list(args.ledger), compile_probe=not (args.no_compile_probe or args.quick),
                         protocol=proto, tiling=args.tiling,
                         large_protocol=Protocol(warmup=proto.warmup, repeats=3, steps=200,

@@ -86,6 +86,41 @@ def test_harness_output_structure(tmp_path):
     assert "not measured: other processes used 2 CPUs" in bench.render_markdown(data)
 
 
+def test_settled_copies_are_timed_and_compared_apart(tmp_path):
+    """--settle: copies of the reference packings advanced first, scaled among themselves."""
+    path = _state_file(tmp_path / "dense_11700.csv")        # stands in for the reference file
+    proto = bench.Protocol(warmup=5, repeats=2, steps=10, split_blocks=1, split_steps=3,
+                           rebuild_repeats=1, sample_repeats=2, max_retries=0, output=False)
+    opts = bench.BenchOptions(states=[str(path)], tiled=[1200], settle=20, threads=[1],
+                              ledger=["on", "off"], particle_energy_split=False,
+                              compile_probe=False, protocol=proto, out_dir=str(tmp_path / "out"),
+                              in_process=True, command="grainlab bench --smoke")
+    out = bench.run_benchmark(opts, log=lambda msg: None)
+    assert [s["name"] for s in out["states"]] == [
+        "dense_11700", "dense_11700_mirror2x2", "dense_11700_settled20",
+        "dense_11700_settled20_mirror2x2"]
+    assert [s["settled"] for s in out["states"]] == [None, None, 20, 20]
+    assert all(set(s["configs"]) == {"t1-on", "t1-off"} for s in out["states"])
+    summ = out["summary"]
+    # the raw scaling ignores the settled copies; the settled scaling uses only them
+    assert [n for n, _c in summ["scaling"]["t1-on"]["points"]] == [300, 1200]
+    assert [n for n, _c in summ["scaling_settled"]["t1-on"]["points"]] == [300, 1200]
+    raw = {s["name"]: s["configs"]["t1-on"]["ns_per_particle_step"] for s in out["states"]}
+    costs = [c for _n, c in summ["scaling_settled"]["t1-on"]["points"]]
+    assert costs == [raw["dense_11700_settled20"], raw["dense_11700_settled20_mirror2x2"]]
+    assert summ["scaling_settled_ratio"] == pytest.approx(max(costs) / min(costs))
+    md = (tmp_path / "out" / "README.md").read_text()
+    assert "settled 20 steps first" in md
+    # a settled copy is the file advanced by the benchmark's own law, nothing else
+    st = bench.load_state(str(path))
+    direct = bench.build_simulation(st, threads=1, ledger="off")
+    direct.advance(20)
+    settled = bench.settle_state(st, 20)
+    assert np.array_equal(settled["position"], direct.state_by_id()["position"])
+    assert np.array_equal(settled["velocity"], direct.state_by_id()["velocity"])
+    assert settled["settled"] == 20 and not np.array_equal(settled["position"], st["position"])
+
+
 def test_pass_timing_restores_the_state(tmp_path):
     st = bench.load_state(str(_state_file(tmp_path / "s.csv", n=120)))
     sim = bench.build_simulation(st, threads=1, ledger="on")
@@ -110,6 +145,8 @@ def test_cli_registers_bench():
     assert args.threads == [1] and args.no_tiled and args.quick
     assert _cmd_bench._command(args) == "grainlab bench --no-tiled --threads 1 --quick"
     assert _cmd_bench._command(parser.parse_args(["bench"])) == "grainlab bench"
+    assert (_cmd_bench._command(parser.parse_args(["bench", "--settle", "0"]))
+            == "grainlab bench --settle 0")
 
 
 def test_cli_speed_vs_error_calls_the_study(monkeypatch, tmp_path):
