@@ -1378,11 +1378,13 @@ def render_markdown(out: dict) -> str:
     lines += ["", "Contacts per particle differ between the states (see Throughput: the reference "
               "packings are not at rest under the benchmark's contact law and their contact numbers "
               "drift during the run), so the per-particle cost mixes size effects with contact "
-              "density; the same-structure, per-contact and settled rows separate the two. The "
-              "settled rows time copies of the reference packings that first ran the benchmark's "
-              "own law for a fixed number of steps (1 thread, ledger off; `--settle`), after which "
-              "both hold nearly the same number of contacts per particle (Throughput, *_settled* "
-              "states), and the settled 11,700 packing mirror-tiled to the large size."]
+              "density; the same-structure"
+              + (", per-contact and settled rows separate the two. The settled rows time copies of the "
+                 "reference packings that first ran the benchmark's own law for a fixed number of "
+                 "steps (1 thread, ledger off; `--settle`), after which both hold nearly the same "
+                 "number of contacts per particle (Throughput, *_settled* states), and the settled "
+                 "11,700 packing mirror-tiled to the large size."
+                 if s.get("scaling_settled") else " and per-contact rows separate the two.")]
     # ---------------------------------------------------------------- compile
     all_keys = []
     for st in out["states"]:
