@@ -256,13 +256,10 @@ def settle_state(state: dict, steps: int) -> dict:
     sim = build_simulation(state, threads=1, ledger="off")
     sim.advance(int(steps))
     d = sim.state_by_id()
-    e = sim.energies()
-    n = int(state["position"].shape[0])
     return dict(state, name=f"{state['name']}_settled{int(steps)}",
                 position=np.ascontiguousarray(d["position"]),
                 velocity=np.ascontiguousarray(d["velocity"]),
-                spin=np.ascontiguousarray(d["spin"]), settled=int(steps),
-                settled_contacts_per_particle=float(e["contacts"] + e["wall_contacts"]) / n)
+                spin=np.ascontiguousarray(d["spin"]), settled=int(steps))
 
 
 def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
@@ -930,13 +927,17 @@ def run_benchmark(opts: BenchOptions, log=None) -> dict:
     for target in opts.tiled:
         n_src = sum(1 for _ in _data_rows(tile_src))
         jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)), "target": int(target)})
+    if opts.settle and 1 not in opts.threads:
+        log(f"grainlab bench: --settle {opts.settle} ignored: the settled copies are timed with "
+            "1 thread, and --threads has no 1")
     if opts.settle and 1 in opts.threads:
         # the same sizes at (nearly) the same contact density: see settle_state
         for s in states:
             if os.path.basename(s) in REFERENCE_FILES:
                 jobs.append({"state": s, "tiles": None, "settle": int(opts.settle)})
         for target in opts.tiled:
-            if int(target) > 500000:       # the million-particle state is timed unsettled only
+            # only the reference tile source, and not the million-particle state
+            if int(target) > 500000 or os.path.basename(tile_src) != TILE_SOURCE:
                 continue
             n_src = sum(1 for _ in _data_rows(tile_src))
             jobs.append({"state": tile_src, "tiles": list(tiles_for(int(target), n_src)),
@@ -1245,7 +1246,7 @@ def render_markdown(out: dict) -> str:
     settle_steps = next((x["settled"] for x in out["states"] if x.get("settled")), None)
     if spts:
         lines.append(f"| the same at nearly equal contact density: the reference packings settled "
-                     f"{settle_steps:,} steps first, N = {', '.join(f'{n:,}' for n, _ in spts)} "
+                     f"{settle_steps:,} steps first, at N = {', '.join(f'{n:,}' for n, _ in spts)} "
                      f"(1 thread, ledger on; see Scaling) | <= {t['scaling_ratio']} | {_fmt(ssr)} | - | "
                      f"{_verdict(None if ssr is None else ssr <= t['scaling_ratio'])} |")
     # ---------------------------------------------------------------- throughput
@@ -1382,21 +1383,25 @@ def render_markdown(out: dict) -> str:
               + (", per-contact and settled rows separate the two. The settled rows time copies of the "
                  "reference packings that first ran the benchmark's own law for a fixed number of "
                  "steps (1 thread, ledger off; `--settle`), after which both hold nearly the same "
-                 "number of contacts per particle (Throughput, *_settled* states), and the settled "
-                 "11,700 packing mirror-tiled to the large size."
+                 "number of contacts per particle (Throughput, *_settled* states)"
+                 + ("; the large settled state is the settled 11,700 packing tiled."
+                    if any(x.get("settled") and x["tiles"] != [1, 1] for x in out["states"]) else ".")
                  if s.get("scaling_settled") else " and per-contact rows separate the two.")]
     # ---------------------------------------------------------------- compile
+    # the settled copies are left out: their worker compiled the ledger-off loop while settling
+    compiled = [st for st in out["states"] if not st.get("settled")]
     all_keys = []
-    for st in out["states"]:
+    for st in compiled:
         all_keys += [k for k in st["configs"] if k not in all_keys]
     lines += ["", "## Compile time", "",
               "`Simulation.compile_seconds` (construction: rebuild, first forces and the compile of "
               "the step loop) of each configuration, in the order built in each worker process "
               "(later configurations reuse the leaf kernels compiled or loaded by earlier ones; the "
-              "composed contact pass and step loop are never cached on disk):", "",
+              "composed contact pass and step loop are never cached on disk; the settled copies "
+              "are not listed, their worker compiled the ledger-off loop while settling):", "",
               "| state | " + " | ".join(all_keys) + " |",
               "|---|" + "---|" * len(all_keys)]
-    for st in out["states"]:
+    for st in compiled:
         lines.append(f"| {st['name']} | " + " | ".join(
             f"{st['configs'][k]['compile_seconds']:.1f} s" if k in st["configs"] else "-"
             for k in all_keys) + " |")
