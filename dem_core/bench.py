@@ -249,7 +249,7 @@ def settle_state(state: dict, steps: int) -> dict:
     dense_3000 loses half its contacts and dense_11700 gains a fifth, and both then climb
     towards about two contacts per particle. A per-particle cost compared across the raw files
     therefore mixes the size with the contact density; after ``SETTLE_STEPS`` steps both
-    reference packings hold about 1.9-2.0 contacts per particle, so their costs (and that of the
+    reference packings hold about 1.9-2.1 contacts per particle, so their costs (and that of the
     settled 11,700 packing tiled) compare the size alone. Positions, velocities and spins are
     carried over; tangential spring history is not (it is rebuilt within a few steps).
     """
