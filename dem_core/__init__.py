@@ -7,6 +7,7 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "Interaction": ".contact.params", "GrainlabError": ".errors", "SceneError": ".errors",
+    "GrainlabWarning": ".errors",
     "SimulationError": ".errors", "Material": ".materials", "Simulation": ".solver",
     "Wall": ".walls", "box_walls": ".walls", "Scene": ".scene", "run": ".api",
     "open_run": ".output", "frame_contacts": ".output",

@@ -20,3 +20,9 @@ class SimulationError(GrainlabError, RuntimeError):
         super().__init__(message)
         self.step = step
         self.particles = tuple(particles)
+
+
+class GrainlabWarning(UserWarning):
+    """A run goes on but one of its numbers cannot be trusted as it stands (too few steps per
+    contact, energy created); the message says what and what to change. ``Simulation.warnings``
+    keeps every one a run gave, and datasets store them."""

@@ -202,9 +202,12 @@ def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, 
             wall_velocity[w, k] = wall_base_velocity[w, k] + speed * wall_normal[w, k]
 
 
-def check_courant(courant: float) -> None:
+def check_courant(courant) -> None:
+    """A Courant number in (0, 1], or "auto" (the time-step rule of ``dem_core.watchdog``)."""
     from .errors import SceneError
 
+    if courant == "auto":
+        return
     if not (isinstance(courant, (int, float)) and math.isfinite(courant) and courant > 0):
         raise SceneError(f"simulation.courant = {courant!r}: must be a positive number")
     if courant > COURANT_LIMIT:

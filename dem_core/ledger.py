@@ -48,15 +48,32 @@ PARTICLE_DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damp
                         "tangential_spring_residue")
 
 
-def closure(values: dict, initial: dict) -> tuple:
-    """(R, |R| / max(|W_b|, D, E_state(0))) for dicts of term values.
+def energy_scale(values: dict, initial: dict) -> float:
+    """The energy a run has exchanged so far [J], the measure of its closure residual: the
+    largest of |W_b|, the dissipation D, the initial kinetic and elastic energy and |dE_p|,
+    and never below the round-off of the state's energies (``round_off``), so that a run at rest
+    never reports a relative residual of 1e+279."""
+    return max(abs(values["work_boundary"] - initial["work_boundary"]),
+               sum(values[k] - initial[k] for k in DISSIPATION),
+               sum(abs(initial[k]) for k in STATE if k != "potential_gravity"),
+               abs(values["potential_gravity"] - initial["potential_gravity"]),
+               round_off(values))
 
-    R = W_b - dE_state - D - X (X: model terms); the scale uses the dissipation D alone.
+
+def round_off(values: dict) -> float:
+    """The energy round-off of a state [J]: 1e-12 of the magnitudes its terms hold (the
+    potential energy is absolute, so its rounding scales with m g h, not with its change)."""
+    return 1e-12 * sum(abs(values[k]) for k in STATE + DISSIPATION + WORK) + 1e-300
+
+
+def closure(values: dict, initial: dict) -> tuple:
+    """(R, |R| / energy_scale) for dicts of term values.
+
+    R = W_b - dE_state - D - X (X: model terms).
     """
     d_state = sum(values[k] - initial[k] for k in STATE)
     d_diss = sum(values[k] - initial[k] for k in DISSIPATION)
     d_model = sum(values[k] - initial[k] for k in MODEL)
     work = values["work_boundary"] - initial["work_boundary"]
     residual = work - d_state - d_diss - d_model
-    e0 = sum(abs(initial[k]) for k in STATE if k != "potential_gravity")
-    return residual, abs(residual) / max(abs(work), d_diss, e0, 1e-300)
+    return residual, abs(residual) / energy_scale(values, initial)

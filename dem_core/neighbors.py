@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from ._config import LEAF
+from .contact.geometry import wall_candidate
 
 _PAR = dict(LEAF, parallel=True)
 
@@ -126,49 +127,17 @@ def _scan_row(i, position, radius, skin, lo, size, dims, cell_start, out, offset
 
 
 @njit(**LEAF)
-def wall_distance(px, py, pz, center, axis1, axis2, normal, half1, half2):
-    """Distance from a point to a finite rectangle and the unit vector from its nearest point.
-
-    Returns (distance, ux, uy, uz, height) where height is the signed distance to the wall plane
-    (positive on the sample side). The nearest point is clamped to the rectangle, so spheres
-    beyond an edge touch the edge (the rim of a frame) and never the plane past it.
-    """
-    rx = px - center[0]
-    ry = py - center[1]
-    rz = pz - center[2]
-    h = rx * normal[0] + ry * normal[1] + rz * normal[2]
-    s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
-    s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
-    if s1 > half1:
-        s1 = half1
-    elif s1 < -half1:
-        s1 = -half1
-    if s2 > half2:
-        s2 = half2
-    elif s2 < -half2:
-        s2 = -half2
-    dx = rx - s1 * axis1[0] - s2 * axis2[0]
-    dy = ry - s1 * axis1[1] - s2 * axis2[1]
-    dz = rz - s1 * axis1[2] - s2 * axis2[2]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if d > 0.0:
-        return d, dx / d, dy / d, dz / d, h
-    return 0.0, normal[0], normal[1], normal[2], h
-
-
-@njit(**LEAF)
 def build_wall_pairs(position, radius, skin, wall_center, wall_axis1, wall_axis2, wall_normal,
                      wall_half, wpair_i, wpair_w, count_only):
-    """Particle-wall candidates: the sphere centre in front of the wall and within R + skin."""
+    """Particle-wall candidates (``contact.geometry.wall_candidate``)."""
     n = position.shape[0]
     nw = wall_center.shape[0]
     k = 0
     for i in range(n):
         for w in range(nw):
-            d, _, _, _, h = wall_distance(position[i, 0], position[i, 1], position[i, 2],
-                                          wall_center[w], wall_axis1[w], wall_axis2[w],
-                                          wall_normal[w], wall_half[w, 0], wall_half[w, 1])
-            if h > -skin and d < radius[i] + skin:
+            if wall_candidate(position[i, 0], position[i, 1], position[i, 2], wall_center[w],
+                              wall_axis1[w], wall_axis2[w], wall_normal[w], wall_half[w, 0],
+                              wall_half[w, 1], radius[i], skin):
                 if not count_only:
                     wpair_i[k] = i
                     wpair_w[k] = w

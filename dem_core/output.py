@@ -33,7 +33,12 @@ SCHEMA = {
     "time_step": (("time",), "s", "time step dt in use", F8),
     "courant_number": (("time",), "1", "Courant number C = dt / Rayleigh time in use", F8),
     "closure_residual": (("time",), "J", "energy closure residual R = W_b - dE_state - D", F8),
-    "closure_residual_relative": (("time",), "1", "|R| / max(|W_b|, D, E_state(0))", F8),
+    "closure_residual_relative": (("time",), "1",
+                                  "|R| / energy exchanged (max of |W_b|, D, E_kinetic+elastic(0), |dE_p|, round-off)", F8),
+    "max_approach_speed": (("time",), "m s-1",
+                           "largest normal approach speed of any contact since the previous sample", F8),
+    "steps_per_contact": (("time",), "1",
+                          "time steps within the shortest Hertz contact at max_approach_speed (inf: no impact)", F8),
     "contacts": (("time",), "1", "number of particle-particle contacts", I4),
     "wall_contacts": (("time",), "1", "number of particle-wall contacts", I4),
     "sliding_contacts": (("time",), "1", "number of contacts at the Coulomb limit", I4),
@@ -150,6 +155,13 @@ class RunWriter:
             "courant": sim.courant,
             "rayleigh_time": sim.rayleigh_time,
             "time_step_definition": "dt = C * min_i T_R,i; T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766)",
+            "time_step_rule": ("auto: dt = min(C_max T_R, t_c(v) / N_min) at every sample" if sim.auto_courant
+                               else "fixed Courant number"),
+            "min_steps_per_contact": sim.min_steps_per_contact,
+            "contact_time_coefficient": sim.contact_time_coefficient,
+            "contact_time_definition": ("t_c(v) = contact_time_coefficient * v^(-1/5) [s] with v [m/s]: the "
+                                        "shortest Hertz contact of the scene (steps_per_contact = t_c / dt)"),
+            "coulomb_limit": "spring + tangential dashpot" if sim.spec.dashpot_in_cap else "spring only (the paper)",
             "skin": sim.skin,
             "threads": sim.threads,
             "gravity": sim.gravity,
@@ -229,6 +241,7 @@ class RunWriter:
         row = {
             "time": sim.time, "step": sim.step, "phase": self._phase(phase),
             "time_step": sim.dt, "courant_number": sim.courant,
+            "max_approach_speed": e["max_approach_speed"], "steps_per_contact": e["steps_per_contact"],
             "closure_residual": residual, "closure_residual_relative": rel,
             "contacts": e["contacts"], "wall_contacts": e["wall_contacts"],
             "sliding_contacts": e["sliding_contacts"], "max_overlap_ratio": e["max_overlap_ratio"],
@@ -328,6 +341,7 @@ class RunWriter:
             self.nc.setncattr("wall_seconds", self.sim.wall_seconds)
             self.nc.setncattr("compile_seconds", self.sim.compile_seconds)
             self.nc.setncattr("rebuilds", self.sim.rebuilds)
+            self.nc.setncattr("warnings", json.dumps(self.sim.warnings))
         finally:
             self.nc.close()
             self.closed = True

@@ -29,14 +29,16 @@ from .walls import Wall, box_walls
 
 NUM = (int, float)
 VEC3 = "vec3"
+COURANT = "courant"     # a number, or "auto" (the time-step rule of dem_core.watchdog)
 
 SCHEMA = {
     "scene": {"title": str, "description": str, "preset": str, "kind": str},
-    "simulation": {"duration": NUM, "courant": NUM, "dt": NUM, "gravity": VEC3, "threads": int,
-                   "skin": NUM, "seed": int},
+    "simulation": {"duration": NUM, "courant": COURANT, "dt": NUM, "gravity": VEC3, "threads": int,
+                   "skin": NUM, "seed": int, "min_steps_per_contact": NUM, "max_courant": NUM},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
-    "model": {"tangential": str, "ledger": bool, "particle_energy": bool},
-    "watchdog": {"max_overlap_ratio": NUM, "max_speed": NUM, "max_energy_growth": NUM},
+    "model": {"tangential": str, "ledger": bool, "particle_energy": bool, "coulomb_limit": str},
+    "watchdog": {"max_overlap_ratio": NUM, "max_speed": NUM, "max_energy_growth": NUM,
+                 "energy_warning": NUM},
     "materials": {"name": str, "density": NUM, "young_modulus": NUM, "shear_modulus": NUM,
                   "poisson_ratio": NUM, "rigid": bool},
     "interactions": {"pair": list, "friction": NUM, "rolling_friction": NUM, "restitution": NUM,
@@ -54,7 +56,8 @@ SCHEMA = {
                  "max_inertial_number": NUM, "consolidation_tolerance": NUM, "kinetic_ratio": NUM,
                  "deposition_kinetic_ratio": NUM, "preparation_courant": NUM, "servo_relax": NUM,
                  "servo_max_speed": NUM, "samples": int, "frames": int, "max_deposition_time": NUM,
-                 "max_consolidation_time": NUM, "shear_samples": int},
+                 "max_consolidation_time": NUM, "shear_samples": int,
+                 "preparation_min_steps_per_contact": NUM},
     "walls": {"name": str, "center": VEC3, "normal": VEC3, "axis": VEC3, "half_extents": list,
               "material": str, "motion": str, "velocity": VEC3, "target_force": NUM,
               "target_stress": NUM, "area": NUM, "servo_relax": NUM, "servo_max_speed": NUM,
@@ -66,12 +69,18 @@ SHEAR_TABLES = ("shear_box", "sample", "protocol")
 DEFAULTS = {
     "simulation": {"courant": 0.2, "gravity": [0.0, 0.0, -9.81], "threads": 1, "seed": 0},
     "output": {"samples": 500, "frames": 10, "contacts": True},
-    "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True},
+    "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True, "coulomb_limit": "total"},
     "watchdog": {"max_overlap_ratio": 0.25},
 }
 
 
 def _check_type(where, value, kind):
+    if kind == COURANT:
+        if value == "auto":
+            return
+        if isinstance(value, str):
+            raise SceneError(f"{where} = {value!r}: expected a number or \"auto\"")
+        kind = NUM
     if kind == VEC3:
         ok = isinstance(value, list) and len(value) == 3 and all(
             isinstance(v, NUM) and not isinstance(v, bool) and math.isfinite(v) for v in value)
@@ -365,11 +374,15 @@ class Scene:
                           interactions=self.interactions(), velocity=velocity, spin=spin,
                           tangential=model["tangential"], ledger=model["ledger"],
                           particle_energy=model["particle_energy"],
+                          coulomb_limit=model["coulomb_limit"],
                           courant=sim_t.get("courant"), dt=sim_t.get("dt"),
                           gravity=sim_t["gravity"], skin=sim_t.get("skin"),
                           threads=threads if threads is not None else sim_t["threads"],
                           max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"),
-                          max_energy_growth=wd.get("max_energy_growth", 0.5))
+                          max_energy_growth=wd.get("max_energy_growth"),
+                          energy_warning=wd.get("energy_warning"),
+                          min_steps_per_contact=sim_t.get("min_steps_per_contact"),
+                          max_courant=sim_t.get("max_courant"))
 
     def duration(self):
         d = self.data["simulation"].get("duration")

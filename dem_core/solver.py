@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import time as _time
+import warnings
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -26,14 +27,20 @@ import numpy as np
 from numba import njit
 
 from . import neighbors as nb
+from . import watchdog as wd
 from ._config import FASTMATH
+from .contact.geometry import wall_overlap
 from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC,
                             W_FEL, W_FN, W_FT, W_K, W_NC, ContactSpec, build_contact_pass)
-from .errors import SceneError, SimulationError
+from .errors import GrainlabWarning, SceneError, SimulationError
 from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
 from .walls import MOTION_MODES
 
 STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
+# model.coulomb_limit: what the Coulomb limit mu F_cn bounds -> ContactSpec.dashpot_in_cap
+#   "total": spring + tangential dashpot (the default; friction never exceeds Coulomb)
+#   "spring": the spring alone, the dashpot added outside (the paper's Formula 1 as written)
+COULOMB_LIMITS = {"total": True, "spring": False}
 N_KIN = 6
 
 
@@ -253,6 +260,18 @@ def _wall_loads(W, acc_wall, dt):
         W.work[w] += work
 
 
+def _positive(field, value, default, allow_inf=False):
+    """A positive number from a scene or API value (``default`` when None; infinity, which
+    switches a limit off, only where ``allow_inf``)."""
+    if value is None:
+        return default
+    ok = (not isinstance(value, bool) and isinstance(value, (int, float)) and value > 0
+          and (math.isfinite(value) or (allow_inf and value == math.inf)))
+    if not ok:
+        raise SceneError(f"{field} = {value!r}: must be a positive number" + (" (or inf)" if allow_inf else ""))
+    return float(value)
+
+
 def _in_plane(wall):
     n = wall.axes()[0]
     v = np.asarray(wall.velocity, dtype=np.float64)
@@ -278,7 +297,9 @@ class Simulation:
                  interactions=(), velocity=None, spin=None, tangential="mindlin", ledger=True,
                  particle_energy=True, courant=0.2, dt=None, gravity=(0.0, 0.0, -9.81),
                  skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
-                 max_energy_growth=0.5, potential_reference=(0.0, 0.0, 0.0), domain=None):
+                 max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
+                 coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
+                 energy_warning=None):
         from .contact.params import build_table
         from .integrate import check_courant, rayleigh_times
 
@@ -328,6 +349,8 @@ class Simulation:
         self.table = build_table(self.materials, self.interactions)
         if tangential not in ("none", "coulomb", "mindlin"):
             raise SceneError(f"model.tangential = {tangential!r}: expected 'mindlin', 'coulomb' or 'none'")
+        if coulomb_limit not in COULOMB_LIMITS:
+            raise SceneError(f"model.coulomb_limit = {coulomb_limit!r}: expected one of {list(COULOMB_LIMITS)}")
 
         density = np.array([self.materials[k].density for k in mat])
         mass = density * 4.0 / 3.0 * np.pi * radius ** 3
@@ -368,6 +391,7 @@ class Simulation:
         self.threads = threads
         self.spec = ContactSpec(tangential=pp_t, wall_tangential=wall_tangential, damping=damping,
                                 tangential_damping=t_damping,
+                                dashpot_in_cap=COULOMB_LIMITS[coulomb_limit],
                                 rolling=rolling, ledger=bool(ledger),
                                 particle_energy=bool(ledger and particle_energy),
                                 parallel=threads > 1)
@@ -377,7 +401,17 @@ class Simulation:
         shear = np.array([self.materials[k].shear_modulus for k in mat])
         nu = np.array([self.materials[k].poisson_ratio for k in mat])
         self.rayleigh_time = float(np.min(rayleigh_times(radius, density, shear, nu)))
-        if dt is None:
+        self.min_steps_per_contact = _positive("simulation.min_steps_per_contact", min_steps_per_contact,
+                                               wd.MIN_STEPS_PER_CONTACT)
+        self.max_courant = _positive("simulation.max_courant", max_courant, wd.AUTO_MAX_COURANT)
+        check_courant(self.max_courant)
+        self.auto_courant = dt is None and courant == "auto"
+        self.warnings = []
+        self._warned = {}
+        if self.auto_courant:
+            self.dt = self.max_courant * self.rayleigh_time      # set from the speeds below
+            self.courant = self.max_courant
+        elif dt is None:
             check_courant(courant)
             self.dt = float(courant) * self.rayleigh_time
             self.courant = float(courant)
@@ -395,8 +429,14 @@ class Simulation:
         self.skin = float(skin) if skin is not None else 0.2 * float(radius.min())
         if not (self.skin > 0):
             raise SceneError(f"simulation.skin = {skin!r}: must be > 0 [m]")
-        self.limits = _c([max_overlap_ratio, max_speed if max_speed is not None else np.inf])
-        self.max_energy_growth = float(max_energy_growth)
+        if not (isinstance(max_overlap_ratio, (int, float)) and 0.0 < max_overlap_ratio <= 1.0):
+            raise SceneError(f"watchdog.max_overlap_ratio = {max_overlap_ratio!r}: must lie in (0, 1] "
+                             "(an overlap of the whole radius puts a centre on a wall's plane)")
+        self.max_speed = np.inf if max_speed is None else _positive("watchdog.max_speed", max_speed, None)
+        self.limits = _c([max_overlap_ratio, self.max_speed])
+        self.max_energy_growth = _positive("watchdog.max_energy_growth", max_energy_growth, wd.ENERGY_STOP,
+                                           allow_inf=True)
+        self.energy_warning = _positive("watchdog.energy_warning", energy_warning, wd.ENERGY_WARNING)
         self.potential_reference = _c(potential_reference)
         self.domain = None if domain is None else (_c(domain[0]), _c(domain[1]))
 
@@ -439,7 +479,7 @@ class Simulation:
             elastic_load=np.zeros(nw), servo_bias=np.zeros(nw), work=np.zeros(nw),
             impulse=np.zeros((nw, 3)))
         self.wall_index = {w.name: k for k, w in enumerate(self.walls)}
-        self._check_inside()
+        wd.check_inside(self, during_run=False)
         hw = self.spec.history_width
         self.C = Pairs(row_start=np.zeros(n + 1, np.int64), pair_j=np.zeros(0, np.int32),
                        hist=np.zeros((0, hw)), touch=np.zeros(0, np.uint8), rec=np.zeros((0, N_REC)))
@@ -472,31 +512,18 @@ class Simulation:
         # compile the step loop now (a zero-step call), so its cost is counted here
         self._advance(0, False, True, False, self.dt, self.gravity, self.skin, self.limits,
                       self.table, self.P, self.C, self.WP, self.W, self.K)
-        self.initial = self.energies()
         self.compile_seconds = _time.perf_counter() - t0
+        self.contact_time_coefficient = wd.contact_time_coefficient(self)
+        self.max_approach_speed = 0.0
+        self.run_max_approach_speed = 0.0
+        self._recent_impacts = []
+        self.steps_per_contact = math.inf
+        self._suspect_ids = []
+        wd.check_time_step(self, initial=True)
+        self._update_limits()
+        self.initial = self.energies()
 
     # ------------------------------------------------------------------ set-up
-    def _check_inside(self):
-        """A particle behind a wall, within the wall's footprint, is outside the scene."""
-        P, W = self.P, self.W
-        for w in range(W.center.shape[0]):
-            r = P.position - W.center[w]
-            h = r @ W.normal[w]
-            s1 = np.abs(r @ W.axis1[w])
-            s2 = np.abs(r @ W.axis2[w])
-            behind = (h < 0) & (s1 <= W.half[w, 0]) & (s2 <= W.half[w, 1])
-            if np.any(behind):
-                i = int(np.flatnonzero(behind)[0])
-                raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies behind wall "
-                                 f"'{self.walls[w].name}' (outside the box)")
-        if self.domain is not None:
-            lo, hi = self.domain
-            out = np.any((P.position < lo) | (P.position > hi), axis=1)
-            if np.any(out):
-                i = int(np.flatnonzero(out)[0])
-                raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies outside the "
-                                 f"domain {lo.tolist()} .. {hi.tolist()}")
-
     def _check_initial_overlaps(self):
         """A generator that leaves overlaps past the watchdog limit is a scene error."""
         d = self.K.diag
@@ -608,8 +635,10 @@ class Simulation:
         """Simulated time [s] (counted in steps since the last change of dt, so it never drifts)."""
         return self._time_base + (self.step - self._step_base) * self.dt
 
-    def set_time_step(self, courant=None, dt=None) -> None:
-        """Change the time step between phases (dt = C x Rayleigh time, or dt itself).
+    def set_time_step(self, courant=None, dt=None, auto=False) -> None:
+        """Change the time step between phases (dt = C x Rayleigh time, or dt itself);
+        ``courant="auto"`` hands it to the time-step rule (``watchdog``), any other value takes
+        it back.
 
         Safe at any step boundary: velocity Verlet carries only v(n) and F(n) from one step
         to the next, and the ledger's trapezoid of [n, n+1] uses the dt of that step.
@@ -618,7 +647,12 @@ class Simulation:
 
         self._time_base = self.time
         self._step_base = self.step
-        if dt is None:
+        if not auto:
+            self.auto_courant = dt is None and courant == "auto"
+        if self.auto_courant and not auto:
+            self.dt = wd.auto_dt(self, wd.speed_bound(self))
+            self.courant = self.dt / self.rayleigh_time
+        elif dt is None:
             check_courant(courant)
             self.courant = float(courant)
             self.dt = self.courant * self.rayleigh_time
@@ -628,6 +662,22 @@ class Simulation:
             if not (0 < self.courant <= 1.0):
                 raise SceneError(f"dt = {dt!r} s: must be positive and at most the Rayleigh time "
                                  f"{self.rayleigh_time:.3e} s")
+        self._update_limits()
+
+    def _update_limits(self):
+        """The speed watchdog: the user's limit, and never more than ``watchdog.STEP_TRAVEL``
+        smallest radii per step (a faster sphere could cross a wall or a neighbour unseen)."""
+        self.limits[1] = min(self.max_speed, wd.step_speed_limit(self))
+
+    def warn(self, key: str, message: str, worse_than: float | None = None) -> None:
+        """Record and emit a ``GrainlabWarning`` once per ``key`` (again when ``worse_than``
+        drops below half of the value it was last given)."""
+        last = self._warned.get(key)
+        if last is not None and (worse_than is None or worse_than > 0.5 * last):
+            return
+        self._warned[key] = worse_than if worse_than is not None else 0.0
+        self.warnings.append(message)
+        warnings.warn(message, GrainlabWarning, stacklevel=3)
 
     def set_friction(self, material_a: str, material_b: str, friction: float) -> None:
         """Change the sliding friction of a material pair from the next step on.
@@ -692,45 +742,9 @@ class Simulation:
             resume = False
         self.wall_seconds += _time.perf_counter() - t0
         self._record_valid = record
-        self._check_energy()
-        if self.domain is not None:
-            lo, hi = self.domain
-            out = np.any((self.P.position < lo) | (self.P.position > hi), axis=1)
-            if np.any(out):
-                idx = np.flatnonzero(out)
-                ids = [int(self.P.pid[i]) for i in idx[:10]]
-                raise SimulationError(
-                    f"{idx.size} particle(s) left the domain by step {self.step} "
-                    f"(t = {self.time:.6g} s): particle ids {ids}; first at "
-                    f"{self.P.position[idx[0]].tolist()}", step=self.step, particles=ids)
-
-    def _check_energy(self):
-        """Energy runaway: the ledger says energy is being created (R < -growth x scale).
-
-        A stable explicit scheme keeps the closure residual small; an unstable one pumps
-        energy into the particles, which shows first as a large negative residual.
-        """
-        if not self.spec.ledger or not np.isfinite(self.max_energy_growth):
-            return
-        e = self.energies()
-        residual, _rel = self.closure(e)
-        from .ledger import DISSIPATION, STATE
-
-        i = self.initial
-        scale = max(abs(e["work_boundary"] - i["work_boundary"]),
-                    sum(e[k] - i[k] for k in DISSIPATION),
-                    sum(abs(i[k]) for k in STATE if k != "potential_gravity"),
-                    abs(e["potential_gravity"] - i["potential_gravity"]), 1e-300)
-        if not (-residual <= self.max_energy_growth * scale):
-            v2 = (self.P.velocity ** 2).sum(axis=1)
-            k = int(np.nanargmax(np.where(np.isfinite(v2), v2, np.inf)))
-            pid = int(self.P.pid[k])
-            raise SimulationError(
-                f"energy runaway by step {self.step} (t = {self.time:.6g} s): the particles hold "
-                f"{-residual:.3e} J more than the boundaries and gravity gave them "
-                f"({-residual / scale:.2f} of the energy exchanged, limit {self.max_energy_growth:.2f}); "
-                f"fastest particle {pid} at {np.sqrt(v2[k]):.3g} m/s; the time step {self.dt:.3e} s "
-                f"(C = {self.courant:.3g}) is likely unstable for this scene", step=self.step, particles=[pid])
+        wd.check_energy(self)
+        wd.check_inside(self)
+        wd.check_time_step(self)
 
     def _raise_watchdog(self, status):
         out = self.K.out
@@ -749,11 +763,21 @@ class Simulation:
             raise SimulationError(
                 f"overlap runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} and "
                 f"{partner} overlap by {value:.3g} of the smaller radius (limit "
-                f"{self.limits[0]:.3g}); the time step {self.dt:.3e} s (C = {self.courant:.3g}) "
-                "is likely too large for this load or impact speed", step=step, particles=ids)
+                f"{self.limits[0]:.3g});{wd.diagnose_overlap(self, i, j, value)}",
+                step=step, particles=ids)
+        if value <= self.max_speed:
+            raise SimulationError(
+                f"velocity runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} moves at "
+                f"{value:.3g} m/s, {value * self.dt / float(self.P.radius.min()):.3g} of the smallest "
+                f"radius per step (at most {wd.STEP_TRAVEL:g}): in one step it could cross a wall or a "
+                f"neighbour unseen, and a contact at this speed lasts "
+                f"{wd.contact_time(self, value) / self.dt:.1f} steps; set simulation.courant <= "
+                f"{wd.STEP_TRAVEL * float(self.P.radius.min()) / value / self.rayleigh_time:.3g} "
+                "or \"auto\"", step=step, particles=[pid_i])
         raise SimulationError(
             f"velocity runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} moves at "
-            f"{value:.3g} m/s (limit {self.limits[1]:.3g} m/s)", step=step, particles=[pid_i])
+            f"{value:.3g} m/s (limit watchdog.max_speed = {self.max_speed:.3g} m/s)", step=step,
+            particles=[pid_i])
 
     # ------------------------------------------------------------------ ledger
     def energies(self) -> dict:
@@ -780,6 +804,8 @@ class Simulation:
             "dissipated_rolling_friction": float(K.glob[0]),
             "work_boundary": float(self.W.work.sum()),
         }
+        e["max_approach_speed"] = self.max_approach_speed
+        e["steps_per_contact"] = self.steps_per_contact
         e["contacts"] = int(st[2])
         e["wall_contacts"] = int(st[3])
         e["sliding_contacts"] = int(st[4])
@@ -835,9 +861,9 @@ class Simulation:
         wpoint = np.empty((wsel.size, 3))
         for k in range(wsel.size):
             a, w = wi[k], ww[k]
-            dist, ux, uy, uz, _ = nb.wall_distance(P.position[a, 0], P.position[a, 1], P.position[a, 2],
-                                                   W.center[w], W.axis1[w], W.axis2[w], W.normal[w],
-                                                   W.half[w, 0], W.half[w, 1])
+            _ov, ux, uy, uz, _h = wall_overlap(P.position[a, 0], P.position[a, 1], P.position[a, 2],
+                                               W.center[w], W.axis1[w], W.axis2[w], W.normal[w],
+                                               W.half[w, 0], W.half[w, 1], P.radius[a])
             wn[k] = (ux, uy, uz)
             wpoint[k] = P.position[a] - (P.radius[a] - 0.5 * wov[k]) * wn[k]
         wfn = WP.rec[wsel, 0][:, None] * wn

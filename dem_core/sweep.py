@@ -411,7 +411,8 @@ def _summary_of(path) -> dict:
 #: summary values kept in the manifest
 SUMMARY_KEYS = ("peak_stress_ratio", "residual_stress_ratio", "final_vertical_strain", "shear_strain_at_peak",
                 "porosity", "coordination_number", "sample_height_H0", "shear_closure_relative_to_work",
-                "servo_max_deviation", "steps", "solver_seconds", "compile_seconds", "wall_seconds")
+                "servo_max_deviation", "servo_p95_deviation", "formula5_p95_mismatch", "steps",
+                "solver_seconds", "compile_seconds", "wall_seconds")
 
 
 def _clean(summary: dict) -> dict:

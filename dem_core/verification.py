@@ -30,8 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact.damping import damping_from_restitution
 from .contact.params import Interaction
+from .impact_reference import convergence as ledger_convergence
+from .impact_reference import ORDER_MIN, oblique_reference, print_convergence
 from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
                         hertz_impact, hertz_stiffness, sphere_mass)
 from .scenes import impacts as scenes
@@ -74,8 +75,10 @@ class Check:
     """One row of the verification table.
 
     ``mode`` "rel": error = |measured - expected| / |expected|; "abs": error =
-    |measured - expected| (for quantities that are themselves relative, or orders).
-    The row passes when error <= tolerance.
+    |measured - expected| (for quantities that are themselves relative, or orders); "min":
+    error = max(0, expected - measured) (a lower bound, e.g. an order of convergence).
+    The row passes when error <= tolerance. ``steps`` is the number of time steps the case's
+    contact lasted (or, for many-contact cases, the fewest any impact had; nan: not an impact).
     """
 
     case: str
@@ -85,9 +88,12 @@ class Check:
     tolerance: float
     mode: str = "rel"
     unit: str = ""
+    steps: float = math.nan
 
     @property
     def error(self) -> float:
+        if self.mode == "min":
+            return max(0.0, self.expected - self.measured) if np.isfinite(self.measured) else math.inf
         d = abs(self.measured - self.expected)
         if self.mode == "rel":
             return d / abs(self.expected) if self.expected != 0 else math.inf
@@ -158,9 +164,9 @@ def _hertz_result(case, mat, expected, sim, overlap_of, courant):
                       t_off - t_on, n_in)
     label = f"{case} {mat.name}"
     res.checks = [
-        Check(label, "max overlap [m]", expected.max_overlap, res.max_overlap, TOL_HERTZ),
-        Check(label, "max normal force [N]", expected.max_force, res.max_force, TOL_HERTZ),
-        Check(label, "contact duration [s]", expected.contact_time, res.contact_time, TOL_HERTZ),
+        Check(label, "max overlap [m]", expected.max_overlap, res.max_overlap, TOL_HERTZ, steps=n_in),
+        Check(label, "max normal force [N]", expected.max_force, res.max_force, TOL_HERTZ, steps=n_in),
+        Check(label, "contact duration [s]", expected.contact_time, res.contact_time, TOL_HERTZ, steps=n_in),
     ]
     return res
 
@@ -215,11 +221,15 @@ class RestitutionResult:
 
 
 def _run_until_separated(sim, chunk=20, max_steps=10_000_000):
-    """Advance until the sphere has left the wall: no wall contact and moving away (+z)."""
+    """Advance until the sphere has left the wall: no wall contact and moving away (+z).
+    Returns the steps per contact of the impact (its Hertz duration at the measured approach
+    speed over dt)."""
+    fewest = math.inf
     while sim.step < max_steps:
         sim.advance(chunk)
+        fewest = min(fewest, sim.steps_per_contact)
         if sim.energies()["wall_contacts"] == 0 and sim.state_by_id()["velocity"][0, 2] > 0.0:
-            return
+            return fewest
     raise RuntimeError("the sphere did not rebound")
 
 
@@ -243,14 +253,14 @@ def restitution(material="al_oxide", target=0.6, speed=T3_SPEED, courant=None,
                                  tangential_damping=0.0 if mu > 0 else None)
     sim = scenes.sphere_wall_impact(mat, T3_RADIUS, speed, courant=C, interactions=[it],
                                     tangential="mindlin")
-    _run_until_separated(sim)
+    steps = _run_until_separated(sim)
     v = sim.state_by_id()["velocity"][0]
     if v[0] != 0.0 or v[1] != 0.0:
         raise RuntimeError(f"normal impact acquired a tangential velocity {v[:2]}")
     e = float(v[2]) / speed
     res = RestitutionResult(mat.name, target, speed, C, e)
     res.checks = [Check(f"T3 {mat.name} v={speed:g} m/s", f"restitution (e={target:g})", target, e,
-                        TOL_RESTITUTION)]
+                        TOL_RESTITUTION, steps=steps)]
     return res
 
 
@@ -288,125 +298,10 @@ def rigid_body_sliding(angle, speed=T4_SPEED, mu=T4_FRICTION, e=T4_RESTITUTION) 
 
 def oblique_oracle(angle, material="al_oxide", radius=T4_RADIUS, speed=T4_SPEED,
                    mu=T4_FRICTION, e=T4_RESTITUTION, rtol=1e-11) -> dict:
-    """Independent high-accuracy integration of the contact law (physics.md sections 3-4).
-
-    A sphere against a rigid plane, planar motion; state y = (delta, w = d delta/dt, v_x,
-    omega_y, F) with F the tangential spring force on the sphere (along x):
-
-        m dw/dt  = -F_n,  F_n = max(0, Kn delta^1.5 + Cn w),  Cn = Dn sqrt(6 m E* sqrt(R delta))
-        m dv_x/dt = F,    I d omega_y/dt = -R F,   v_t = v_x - R omega_y (contact-point slip)
-        stick (|F| < mu Kn delta^1.5):  dF/dt = -Kt v_t,  Kt = 8 G* sqrt(R delta)
-        slip (F = s mu Kn delta^1.5):   dF/dt = s mu 1.5 Kn delta^0.5 w
-
-    i.e. the incremental Mindlin spring with the Coulomb cap on the ELASTIC normal force, the
-    cap applied by scaling the spring back (``tangential.mindlin_update`` in continuous time).
-    A slipping contact sticks again when the spring would move inside the cap
-    (s (-Kt v_t) < d(cap)/dt); a sticking one slips when |F| reaches the cap. Each switch, the
-    clamp of the normal force (after which F_n = 0 until separation, since Kn delta^1.25 /
-    (Cn w) only decreases) and separation (delta = 0) are located by events of
-    ``solve_ivp`` (DOP853) and the integration restarts from the event. At first touch
-    delta = F = cap = 0; the contact starts slipping iff 4 G* |v_t| > mu E* w (the limit
-    ratio of |F| to the cap as t -> 0, both ~ t^1.5). Dn = damping_from_restitution(e).
-    Written without the solver's kernels.
-    """
-    from scipy.integrate import solve_ivp
-
-    mat = scenes.material(material)
-    wall = scenes.RIGID_WALL
-    es = effective_modulus(mat, wall)
-    gs = effective_shear_modulus(mat, wall)
-    m = sphere_mass(radius, mat.density)
-    inertia = 0.4 * m * radius ** 2
-    kn = hertz_stiffness(es, radius)
-    dn = damping_from_restitution(e)
-    th = math.radians(angle)
-    w0 = speed * math.cos(th)
-    vt0 = speed * math.sin(th)
-    ref = hertz_impact(m, radius, es, w0)
-    scale = np.array([ref.max_overlap, w0, speed, speed / radius, max(mu, 1e-3) * ref.max_force])
-    atol = 1e-13 * scale
-
-    def forces(y):
-        d = y[0] if y[0] > 0.0 else 0.0
-        fel = kn * d ** 1.5
-        cn = dn * math.sqrt(6.0 * m * es * math.sqrt(radius * d))
-        return d, fel, cn
-
-    def rhs(_t, y, normal_on, mode):
-        d, fel, cn = forces(y)
-        w, vx, om, f = y[1], y[2], y[3], y[4]
-        fn = max(fel + cn * w, 0.0) if normal_on else 0.0
-        if mu == 0.0:
-            df = 0.0                       # frictionless: no spring at all
-        elif mode == 0:
-            df = -8.0 * gs * math.sqrt(radius * d) * (vx - radius * om)
-        else:
-            df = mode * mu * 1.5 * kn * math.sqrt(d) * w
-        return [w, -fn / m, f / m, -radius * f / inertia, df]
-
-    def separated(_t, y, *_a):
-        return y[0]
-
-    def clamped(_t, y, *_a):
-        d, fel, cn = forces(y)
-        return fel + cn * y[1]
-
-    def reaches_cap(_t, y, *_a):
-        d, fel, _ = forces(y)
-        return mu * fel - abs(y[4])
-
-    def make_sticks(mode):
-        def sticks(_t, y, *_a):
-            d, fel, _ = forces(y)
-            vt = y[2] - radius * y[3]
-            return mode * (-8.0 * gs * math.sqrt(radius * d) * vt) - mu * 1.5 * kn * math.sqrt(d) * y[1]
-        return sticks
-
-    for ev in (separated, clamped, reaches_cap):
-        ev.terminal = True
-        ev.direction = -1
-    slipping_at_touch = mu > 0 and 4.0 * gs * vt0 > mu * es * w0
-    mode = -1 if slipping_at_touch else 0          # F = -cap: friction opposes +x slip
-    normal_on = True
-    y = np.array([0.0, w0, vt0, 0.0, 0.0])
-    t = 0.0
-    switches = []
-    for _ in range(1000):
-        events = [separated]
-        if normal_on:
-            events.append(clamped)
-        if mu > 0:
-            if mode == 0:
-                events.append(reaches_cap)
-            else:
-                ev = make_sticks(mode)
-                ev.terminal = True
-                ev.direction = -1
-                events.append(ev)
-        sol = solve_ivp(rhs, (t, t + 10.0 * ref.contact_time), y, args=(normal_on, mode),
-                        method="DOP853", rtol=rtol, atol=atol, events=events,
-                        max_step=ref.contact_time / 50.0)
-        fired = [(sol.t_events[k][0], k) for k in range(len(events)) if len(sol.t_events[k])]
-        if not fired:
-            raise RuntimeError(f"oblique oracle at {angle} deg: no event ({sol.message})")
-        t, k = min(fired)
-        y = np.array(sol.y_events[k][0], dtype=float)
-        ev = events[k]
-        switches.append((ev.__name__, t))
-        if ev is separated:
-            break
-        if ev is clamped:
-            normal_on = False
-        elif ev is reaches_cap:
-            mode = 1 if y[4] > 0 else -1
-            y[4] = mode * mu * forces(y)[1]
-        else:
-            mode = 0
-    else:
-        raise RuntimeError("oblique oracle: too many stick/slip switches")
-    return {"tangential_restitution": y[2] / vt0, "spin": radius * y[3],
-            "normal_restitution": -y[1] / w0, "contact_time": t, "switches": switches,
-            "slipping_at_touch": slipping_at_touch}
+    """Independent high-accuracy integration of Test 4's contact law (Hertz with the paper's
+    damping, incremental Mindlin spring capped by Coulomb on the elastic normal force, no
+    tangential damping): ``impact_reference.oblique_reference``, ledger terms included."""
+    return oblique_reference(angle, material=material, radius=radius, speed=speed, mu=mu, e=e, rtol=rtol)
 
 
 def oblique_impact(angle, courant=None) -> ObliqueResult:
@@ -422,7 +317,7 @@ def oblique_impact(angle, courant=None) -> ObliqueResult:
                                  tangential_damping=0.0)
     sim = scenes.sphere_wall_impact(mat, T4_RADIUS, T4_SPEED, angle_deg=angle, courant=C,
                                     interactions=[it], tangential="mindlin")
-    _run_until_separated(sim)
+    steps = _run_until_separated(sim)
     s = sim.state_by_id()
     th = math.radians(angle)
     et = float(s["velocity"][0, 0]) / (T4_SPEED * math.sin(th))
@@ -433,28 +328,15 @@ def oblique_impact(angle, courant=None) -> ObliqueResult:
     res = ObliqueResult(float(angle), C, et, spin, en, oracle, rigid)
     label = f"T4 {angle:g} deg"
     res.checks = [
-        Check(label, "e_t vs oracle", oracle["tangential_restitution"], et, TOL_OBLIQUE),
-        Check(label, "R w' [m/s] vs oracle", oracle["spin"], spin, TOL_OBLIQUE),
+        Check(label, "e_t vs oracle", oracle["tangential_restitution"], et, TOL_OBLIQUE, steps=steps),
+        Check(label, "R w' [m/s] vs oracle", oracle["spin"], spin, TOL_OBLIQUE, steps=steps),
     ]
     if angle >= T4_RIGID_MIN_ANGLE:
         res.checks += [
-            Check(label, "e_t vs rigid sliding", rigid["tangential_restitution"], et, TOL_OBLIQUE),
-            Check(label, "R w' [m/s] vs rigid sliding", rigid["spin"], spin, TOL_OBLIQUE),
+            Check(label, "e_t vs rigid sliding", rigid["tangential_restitution"], et, TOL_OBLIQUE, steps=steps),
+            Check(label, "R w' [m/s] vs rigid sliding", rigid["spin"], spin, TOL_OBLIQUE, steps=steps),
         ]
     return res
-
-
-def oblique_convergence(angle=5.0, courants=(0.02, 0.01)) -> dict:
-    """Error of the Test 4 rebound spin against the oracle at two Courant numbers, and its
-    observed order log(err1/err2)/log(C1/C2) (physics.md section 6 asks for a second-order
-    scheme)."""
-    oracle = oblique_oracle(angle)
-    errors = []
-    for C in courants:
-        r = oblique_impact(angle, courant=C)
-        errors.append(abs(r.spin / oracle["spin"] - 1.0))
-    order = math.log(errors[0] / errors[1]) / math.log(courants[0] / courants[1])
-    return {"courants": courants, "errors": errors, "order": order}
 
 
 # --------------------------------------------------------------------------- conservation
@@ -496,14 +378,17 @@ def momentum_conservation(courant=None, n=125, steps=4000, seed=5) -> MomentumRe
     p0 = (mass[:, None] * sim.state_by_id()["velocity"]).sum(axis=0)
     scale = float((mass[:, None] * np.abs(v)).sum())
     seen = 0
+    fewest = math.inf
     for _ in range(40):
         sim.advance(steps // 40)
         seen = max(seen, sim.energies()["contacts"])
+        fewest = min(fewest, sim.steps_per_contact)
     p1 = (mass[:, None] * sim.state_by_id()["velocity"]).sum(axis=0)
     dp = p1 - p0
     rel = float(np.linalg.norm(dp)) / scale
     res = MomentumResult(sim.step, seen, dp, scale, rel)
-    res.checks = [Check("momentum", "|dP| / sum m|v| (no walls)", 0.0, rel, TOL_ROUND_OFF, mode="abs")]
+    res.checks = [Check("momentum", "|dP| / sum m|v| (no walls)", 0.0, rel, TOL_ROUND_OFF, mode="abs",
+                        steps=fewest)]
     return res
 
 
@@ -725,13 +610,14 @@ def _fmt(x):
 
 
 def print_table(checks, out=sys.stdout, header=""):
-    cols = ("case", "quantity", "expected", "measured", "rel. error", "tolerance", "result")
+    cols = ("case", "quantity", "expected", "measured", "rel. error", "tolerance", "steps/contact", "result")
     rows = []
     for c in checks:
-        err = _fmt(c.error) + (" (abs)" if c.mode == "abs" else "")
+        err = _fmt(c.error) + {"abs": " (abs)", "min": " (below)"}.get(c.mode, "")
+        steps = f"{c.steps:.0f}" if np.isfinite(c.steps) else "-"
         rows.append((c.case, c.quantity, _fmt(c.expected), _fmt(c.measured), err,
-                     _fmt(c.tolerance), "pass" if c.passed else "FAIL"))
-    widths = [max(len(cols[k]), *(len(r[k]) for r in rows)) if rows else len(cols[k]) for k in range(7)]
+                     _fmt(c.tolerance), steps, "pass" if c.passed else "FAIL"))
+    widths = [max(len(cols[k]), *(len(r[k]) for r in rows)) if rows else len(cols[k]) for k in range(len(cols))]
     line = "  ".join(f"{{:<{w}}}" for w in widths)
     if header:
         print(header, file=out)
@@ -774,19 +660,39 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
     checks += er.checks
     checks += sliding_friction(C).checks
     checks += rolling_friction(C).checks
+    conv = ledger_convergence(phases=LEDGER_QUICK_PHASES if quick else LEDGER_PHASES)
+    checks += order_checks(conv)
     print_table(checks, out)
-    conv = oblique_convergence(5.0, courants=(2.0 * C, C))
     n_fail = sum(not c.passed for c in checks)
     print(f"\n{len(checks) - n_fail}/{len(checks)} checks passed in {time.perf_counter() - t0:.1f} s"
           f"; energy error RMS {er.error_rms[0]:.3g} (C={er.courants[0]:g}) and "
           f"{er.error_rms[1]:.3g} (C={er.courants[1]:g}) over {er.steps[0]} / {er.steps[1]} steps",
           file=out)
-    print(f"note (not a check): T4 5 deg rebound spin vs oracle, error {conv['errors'][0]:.3g} at "
-          f"C={2.0 * C:g} and {conv['errors'][1]:.3g} at C={C:g}: observed order "
-          f"{conv['order']:.2f} in dt (second order expected)", file=out)
+    print("\nconvergence of the rebound and of every ledger term of oblique impacts against an "
+          "independent integration (impact_reference; Al-oxide R = 2.5 mm at 3.9 m/s, e = 0.5; RMS "
+          f"error over {len(conv[0]['phase_errors'][0])} touch phases; rebound: relative, ledger: over "
+          "the impact energy):", file=out)
+    print_convergence(conv, out)
     if n_fail:
         print(f"verification FAILED: {n_fail} check(s) out of tolerance", file=out)
     return n_fail == 0
+
+
+# --------------------------------------------------------------------------- ledger orders
+LEDGER_PHASES = tuple(0.05 + 0.1 * k for k in range(10))
+LEDGER_QUICK_PHASES = (0.1, 0.3, 0.5, 0.7, 0.9)
+
+
+def order_checks(rows) -> list:
+    """One check per (case, quantity) of ``impact_reference.convergence``: order >= 1.9."""
+    out = []
+    for r in rows:
+        if not np.isfinite(r["order"]):
+            continue
+        steps = min(r["steps_in_contact"])
+        out.append(Check(f"order {r['case']}", f"{r['quantity']} (C {r['courants'][0]:g}..{r['courants'][-1]:g})",
+                         ORDER_MIN, r["order"], 0.0, mode="min", steps=steps))
+    return out
 
 
 # --------------------------------------------------------------------------- closure order

@@ -75,7 +75,29 @@ def main(argv=None):
         mod.register(sub)
 
     args = parser.parse_args(argv)
+    _show_warnings_plainly()
     return args.func(args)
+
+
+def _show_warnings_plainly():
+    """A ``GrainlabWarning`` prints as one 'warning: ...' line above any progress bar (the run
+    already gives each warning once; it also goes into the dataset's ``warnings``)."""
+    import warnings
+
+    from dem_core.errors import GrainlabWarning
+
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, GrainlabWarning):
+            from tqdm import tqdm
+
+            tqdm.write(f"warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    warnings.simplefilter("always", GrainlabWarning)
 
 
 if __name__ == "__main__":

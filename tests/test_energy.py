@@ -198,9 +198,15 @@ def test_balance_of_a_real_run_agrees_with_the_solver(pour):
     assert b.summary["stored_consistent"] is True
     assert np.allclose(b.series["residual"].values, ds["closure_residual"].values,
                        rtol=0, atol=1e-9 * b.summary["scale"])
-    # at the end the dissipation dominates, so the solver's relative residual is |R| / D
-    assert b.summary["residual_relative_dissipation"] == pytest.approx(
+    # the solver's relative residual is |R| over the energy exchanged: at the end of a pour into
+    # a closed box, the larger of the dissipation and the potential energy gravity released
+    d_pot = abs(float(ds["energy_potential_gravity"].values[-1] - ds["energy_potential_gravity"].values[0]))
+    exchanged = max(b.summary["dissipation"], d_pot)
+    assert exchanged == d_pot or exchanged == b.summary["dissipation"]
+    assert abs(b.summary["residual"]) / exchanged == pytest.approx(
         float(ds["closure_residual_relative"].values[-1]), rel=1e-6)
+    assert b.summary["residual_relative_dissipation"] == pytest.approx(
+        abs(b.summary["residual"]) / b.summary["dissipation"], rel=1e-12)
     assert np.isnan(b.summary["residual_relative_work"])  # fixed walls do no work
     assert energy.check_wall_work(ds) == 0.0
 

@@ -96,7 +96,8 @@ def test_courant_one_under_one_megapascal(tmp_path):
     assert int(ds["escaped_particles"].max()) == 0
     assert s["shear_closure_relative_to_work"] < 0.2
     # ... and if its numbers are not to be trusted at this step, the run says so and why
-    if s["shear_closure_relative_to_work"] > 1e-2 or s["servo_max_deviation"] > 0.02:
+    if (s["shear_closure_relative_to_work"] > 1e-2 or s["servo_p95_deviation"] > 0.02
+            or s["servo_max_deviation"] > 0.1):
         assert any("reduce" in w and ("Courant" in w or "courant" in w) for w in s["warnings"])
 
 

@@ -63,9 +63,14 @@ def test_mindlin_update_caps_and_reports_slip_work():
     # stick: a small displacement loads the spring linearly
     fx, fy, fz, slip, sliding = mindlin_update(0.0, 0.0, 0.0, kt, 1e-6, 0.0, 0.0, cap)
     assert (fx, slip, sliding) == (pytest.approx(-0.1), 0.0, False)
-    # slide: the trial force 3 N is scaled back to 1 N; slip displacement 2e-5 m
+    # slide from rest: the trial force 3 N is scaled back to 1 N; slip displacement 2e-5 m,
+    # booked at the mean of the start (0 N) and end (1 N) forces
     fx, fy, fz, slip, sliding = mindlin_update(0.0, 0.0, 0.0, kt, 3e-5, 0.0, 0.0, cap)
-    assert sliding and fx == pytest.approx(-1.0) and slip == pytest.approx(cap * 2e-5)
+    assert sliding and fx == pytest.approx(-1.0) and slip == pytest.approx(0.5 * cap * 2e-5)
+    # gross sliding on a falling limit: 0.8 N at the start, 0.6 N at the end; slip
+    # (0.8 + 1e5 * 3e-5 - 0.6) / 1e5 = 3.2e-5 m at the mean force 0.7 N
+    fx, fy, fz, slip, sliding = mindlin_update(-0.8, 0.0, 0.0, kt, 3e-5, 0.0, 0.0, 0.6)
+    assert sliding and fx == pytest.approx(-0.6) and slip == pytest.approx(0.7 * 3.2e-5)
 
 
 def test_coulomb_force_regularised():

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from dem_core._math import rotate_rescale_tangent
 from dem_core.contact.normal import hertz_energy, hertz_force
 from dem_core.contact.rolling import rolling_projection
-from dem_core.contact.tangential import coulomb_force, mindlin_update
+from dem_core.contact.damping import dashpot_interval_factor
+from dem_core.contact.tangential import cap_total_force, coulomb_force, mean_sqrt_r_overlap, mindlin_update
 
 # derandomize: `make test` draws the same examples every run (a failure is reproducible, never
 # a flake); GRAINLAB_HYPOTHESIS_EXAMPLES=5000 explores further
@@ -48,12 +49,14 @@ def test_mindlin_spring_obeys_coulomb_and_books_nonnegative_slip(spring, kt, du,
     scale = 1e-12 * (norm(spring) + kt * norm(du))
     assert slip >= 0.0
     if sliding:
-        # scaled back along the trial force onto the Coulomb circle; the slip work is the force
-        # times the slip displacement (|trial| - cap) / kt
+        # scaled back along the trial force onto the Coulomb circle; the slip work is the
+        # step-averaged force (the spring at the start and the limit at the end) times the slip
+        # displacement (|trial| - cap) / kt
         assert norm(trial) >= cap - scale
         assert math.isclose(norm(new), cap, rel_tol=1e-12, abs_tol=1e-300)
-        assert math.isclose(slip, cap * (norm(trial) - cap) / kt, rel_tol=1e-9,
-                            abs_tol=cap * scale / kt + 1e-300)
+        mean_force = 0.5 * (norm(spring) + cap)
+        assert math.isclose(slip, mean_force * (norm(trial) - cap) / kt, rel_tol=1e-9,
+                            abs_tol=mean_force * scale / kt + 1e-300)
         if cap > 0:
             assert np.dot(new, trial) >= 0.0
     else:
@@ -125,3 +128,66 @@ def test_hertz_energy_is_two_fifths_force_times_overlap(overlap, r_eff, e_eff):
     force = hertz_force(overlap, s, e_eff)
     assert force > 0.0
     assert math.isclose(hertz_energy(overlap, s, e_eff), 0.4 * force * overlap, rel_tol=1e-12)
+
+
+def _mean_power(lo, hi, p):
+    """Independent quadrature: the mean of max(x, 0)^p over x linear from lo to hi."""
+    from scipy.integrate import quad
+
+    if hi == lo:
+        return max(lo, 0.0) ** p
+    a, b = min(lo, hi), max(lo, hi)
+    if b <= 0.0:
+        return 0.0
+    if a > 0.0:
+        # x = a + (b - a) u: the mean over u in [0, 1], well conditioned however short the step
+        val, _ = quad(lambda u: (a + (b - a) * u) ** p, 0.0, 1.0, epsabs=0.0, epsrel=1e-13)
+        return val
+    # from the touch x = 0: substitute x = b u^2 (the root singularity becomes smooth)
+    val, _ = quad(lambda u: (b * u * u) ** p * 2.0 * b * u, 0.0, 1.0, epsabs=0.0, epsrel=1e-13,
+                  limit=200)
+    return val / (b - a)
+
+
+@PROFILE
+@given(overlap=st.floats(1e-9, 1e-3), ratio=st.floats(0.0, 3.0), first=st.booleans())
+def test_dashpot_interval_factor_is_the_mean_over_the_kick_interval(overlap, ratio, first):
+    # delta^(1/4) averaged over [delta - s, delta + s] (from the touch on the first step,
+    # zero where the contact is open), relative to its value at the step
+    half = ratio * overlap
+    if first and half < 0.5 * overlap:
+        half = 0.5 * overlap + half   # a first step: the previous step was open, so s > delta / 2
+    got = dashpot_interval_factor(overlap, half, first)
+    hi = overlap + half
+    if half == 0.0:
+        expected = 1.0
+    elif first or overlap - half <= 0.0:
+        # open until delta = 0: the integral over the touching part, over the whole interval
+        expected = _mean_power(0.0, hi, 0.25) * hi / (2 * half) / overlap ** 0.25
+    else:
+        expected = _mean_power(overlap - half, hi, 0.25) / overlap ** 0.25
+    assert math.isclose(got, expected, rel_tol=2e-6)
+
+
+@PROFILE
+@given(start=st.floats(-1e-4, 1e-4), end=st.floats(1e-12, 1e-4), r_eff=st.floats(1e-5, 1e-2))
+def test_mindlin_stiffness_is_the_mean_over_the_step(start, end, r_eff):
+    got = mean_sqrt_r_overlap(r_eff, start, end)
+    expected = math.sqrt(r_eff) * _mean_power(start, end, 0.5)
+    assert math.isclose(got, expected, rel_tol=3e-6, abs_tol=1e-300)
+
+
+@PROFILE
+@given(spring=vector, dashpot=vector, cap=cap_value)
+def test_dashpot_inside_the_cap_never_exceeds_coulomb_and_dissipates(spring, dashpot, cap):
+    s = np.array(spring)
+    if norm(s) > cap:                      # the spring is always within the cap when this runs
+        s = s * (cap / norm(s))
+    dx, dy, dz, limited = cap_total_force(*s, *dashpot, cap)
+    applied = np.array((dx, dy, dz))
+    total = s + applied
+    assert norm(total) <= cap * (1 + 1e-12) + 1e-300
+    # what the dashpot applies works against the sliding velocity (v_t is along -dashpot)
+    assert np.dot(applied, dashpot) >= -1e-12 * norm(dashpot) * (norm(s) + norm(dashpot))
+    if not limited:
+        assert tuple(applied) == tuple(dashpot)

@@ -117,12 +117,6 @@ def test_T4_oblique_impact_matches_rigid_body_sliding(angle):
     assert rel(r.spin, r.rigid["spin"]) < tol.OBLIQUE
 
 
-def test_T4_sticking_impact_converges_at_second_order():
-    """At 5 degrees the contact sticks first, so the rebound spin integrates the spring."""
-    c = V.oblique_convergence(5.0, courants=(0.02, 0.01))
-    assert c["order"] > 1.5, f"observed order {c['order']:.2f}, errors {c['errors']}"
-
-
 # --------------------------------------------------------------------------- conservation
 def test_momentum_conserved_to_round_off():
     r = V.momentum_conservation()
@@ -204,7 +198,10 @@ def test_run_verification_returns_false_on_a_failing_row(monkeypatch):
                  "momentum_conservation", "energy_conservation", "sliding_friction",
                  "rolling_friction"):
         monkeypatch.setattr(V, name, lambda *a, **k: Stub())
-    monkeypatch.setattr(V, "oblique_convergence", lambda *a, **k: {"errors": (2.0, 1.0), "order": 1.0})
+    # a ledger term converging at first order fails its order row
+    row = {"case": "stub", "quantity": "q", "errors": [2.0, 1.0], "phase_errors": [[2.0], [1.0]],
+           "courants": (0.2, 0.1), "steps_in_contact": (10.0, 20.0), "order": 1.0}
+    monkeypatch.setattr(V, "ledger_convergence", lambda *a, **k: [row])
     out = io.StringIO()
     assert not V.run_verification(quick=True, out=out)
     assert "FAIL" in out.getvalue() and "verification FAILED" in out.getvalue()

@@ -9,3 +9,4 @@ ROLLING_STOP = 1e-2     # rolling-friction stop time vs I w0 / (mu_r m g)
 ENERGY_DRIFT = 1e-2     # |dE|/E per 1e5 steps, undamped frictionless gas, C = 0.2 and 0.1
 ENERGY_ORDER = 0.5      # |p - 2| for the observed order of the energy error in dt
 ORACLE = 1e-7           # the oblique-impact oracle against its own limits and tolerance changes
+LEDGER_ORDER = 1.9      # observed order in dt of every rebound quantity and ledger term of the oblique impacts

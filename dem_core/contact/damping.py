@@ -31,6 +31,45 @@ def viscous_coefficient(damping_factor, m_eff, e_eff, sqrt_r_overlap):
     return damping_factor * math.sqrt(6.0 * m_eff * e_eff * sqrt_r_overlap)
 
 
+# Taylor coefficients of the interval mean of (1 + u)^(1/4) over u in [-r, r]:
+# 1 + p(p-1)/6 r^2 + p(p-1)(p-2)(p-3)/120 r^4 + O(r^6) with p = 1/4
+_MEAN_C2 = 0.25 * (0.25 - 1.0) / 6.0
+_MEAN_C4 = 0.25 * (0.25 - 1.0) * (0.25 - 2.0) * (0.25 - 3.0) / 120.0
+_MEAN_TAYLOR_MAX = 0.25     # below this r the truncation error is < 1e-6 of the coefficient
+
+
+@njit(**LEAF)
+def dashpot_interval_factor(overlap, half_travel, first):
+    """<delta^(1/4)> / delta^(1/4) over the interval a velocity-Verlet force acts for [1].
+
+    The kicks apply the force of step n for dt/2 on either side of t(n), i.e. over
+    [t(n) - dt/2, t(n) + dt/2], during which the overlap moves by about +/- ``half_travel``
+    [m] (half the overlap change of one step). The viscous coefficient grows as delta^(1/4)
+    from zero at first touch: sampling it at t(n) makes the impulse of a contact's first steps
+    wrong by O(dt^(5/4)), which caps the whole impact (restitution, rebound spin, the
+    damping work) at order 5/4 in dt. The mean of delta^(1/4) over the interval, with delta
+    linear in t and zero outside the contact, restores order 2:
+
+        mean = (hi^(5/4) - lo^(5/4)) / (5/4 (2 half_travel)),  hi, lo = delta +/- half_travel,
+
+    where on the contact's first step (``first``: it did not touch at the previous step) the
+    interval starts at the touch, lo = 0 (the impulse since first contact). Away from the
+    touch (half_travel < delta / 4) the even Taylor series of the same mean is used (exact to
+    1e-6 of the coefficient, and free of the cancellation in hi^(5/4) - lo^(5/4)); a contact
+    at rest gets 1.
+    """
+    if not half_travel > 0.0:
+        return 1.0
+    if first or half_travel >= _MEAN_TAYLOR_MAX * overlap:
+        hi = overlap + half_travel
+        lo = 0.0 if first else max(overlap - half_travel, 0.0)
+        mean = (hi * math.sqrt(math.sqrt(hi)) - lo * math.sqrt(math.sqrt(lo))) / (2.5 * half_travel)
+        return mean / math.sqrt(math.sqrt(overlap))
+    r = half_travel / overlap
+    r2 = r * r
+    return 1.0 + r2 * (_MEAN_C2 + _MEAN_C4 * r2)
+
+
 def _impact_rhs(_t, y, a):
     xi, v = y
     xi_pos = xi if xi > 0.0 else 0.0

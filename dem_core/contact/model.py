@@ -17,9 +17,11 @@ from numba import njit, prange
 
 from .._config import FASTMATH
 from .._math import cross3, rotate_rescale_tangent
-from .damping import viscous_coefficient
+from .damping import dashpot_interval_factor, viscous_coefficient
+from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_force, hertz_tangent_stiffness
-from .tangential import coulomb_force, mindlin_stiffness, mindlin_update
+from .tangential import (cap_total_force, coulomb_force, mean_sqrt_r_overlap, mindlin_stiffness,
+                         mindlin_update)
 
 TANGENTIAL_MODELS = ("none", "coulomb", "mindlin")
 
@@ -46,9 +48,10 @@ N_LEDGER = 4
 # per-chunk state columns (written on sample steps)
 S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_CONTACTS, S_WALL_CONTACTS, S_SLIDING, S_MAX_OVERLAP = range(6)
 N_STATE = 6
-# per-chunk per-step diagnostics: max overlap ratio and the pair that has it
-D_MAX_OVERLAP, D_I, D_J = range(3)
-N_DIAG = 3
+# per-chunk diagnostics: max overlap ratio and the pair that has it (each step), and the
+# largest approach speed of any contact since the caller last reset it (a running maximum)
+D_MAX_OVERLAP, D_I, D_J, D_APPROACH = range(4)
+N_DIAG = 4
 # per-wall accumulator columns: normal force (3), tangential force (3), stiffness, contacts,
 # elastic load along the wall normal (the servo's control variable)
 W_FN, W_FT, W_K, W_NC, W_FEL = 0, 3, 6, 7, 8
@@ -69,6 +72,8 @@ class ContactSpec:
     wall_tangential : model between spheres and walls ("none" when no wall has friction)
     damping : any viscous damping (normal or tangential) in the scene
     tangential_damping : any pair with friction has a tangential dashpot (Dt > 0)
+    dashpot_in_cap : the Coulomb limit bounds spring + dashpot (|F_ct + F_dt| <= mu F_cn, the
+        default); False is the paper's form, the dashpot added outside the capped spring
     rolling : rolling friction present
     ledger : accumulate the per-step work increments
     particle_energy : accumulate per-particle dissipation shares (spatial energy maps)
@@ -79,6 +84,7 @@ class ContactSpec:
     wall_tangential: str = "mindlin"
     damping: bool = True
     tangential_damping: bool = True
+    dashpot_in_cap: bool = True
     rolling: bool = False
     ledger: bool = True
     particle_energy: bool = True
@@ -133,7 +139,8 @@ class ContactSpec:
     def canonical(self) -> str:
         parts = ["normal=hertz",
                  f"damping={'viscous' if self.damping else 'none'}"
-                 + ("" if self.tangential_damping or not self.damping else "(normal only)"),
+                 + ("" if self.tangential_damping or not self.damping else "(normal only)")
+                 + ("" if self.dashpot_in_cap or not self.tangential_damping else "(outside the cap)"),
                  f"tangential={self.tangential}",
                  f"wall_tangential={self.wall_tangential}",
                  f"rolling={'constant_torque' if self.rolling else 'none'}",
@@ -143,13 +150,15 @@ class ContactSpec:
 
 
 @lru_cache(maxsize=None)
-def _make_interaction(tangential: str, damping: bool, tangential_damping: bool = True):
+def _make_interaction(tangential: str, damping: bool, tangential_damping: bool = True,
+                      dashpot_in_cap: bool = True):
     """One contact's force law and its work increments, specialised on its model choices."""
     MINDLIN = tangential == "mindlin"
     COULOMB = tangential == "coulomb"
     DAMPING = damping
     # the Coulomb-only force needs its dashpot (the solver makes Dt > 0 for it)
     TDAMP = damping and (tangential_damping or COULOMB)
+    IN_CAP = dashpot_in_cap
 
     @njit(fastmath=FASTMATH, inline="always")
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
@@ -160,17 +169,24 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         point of i w.r.t. j over the last step, arms along the current n [m]; vp : predicted
         relative velocity at the contact [m/s] (drives the dashpots); s : spring force of the
         previous step (Mindlin history) [N].
-        Returns (fn, fdn, ft (3), fd (3), new spring (3), fn_elastic, slip_work, sliding):
-        fn the total normal force on i along n (clamped >= 0), fdn = fn - fn_elastic its
-        dashpot part, ft the total tangential force on i, fd its non-spring part (the
-        tangential dashpot, or the whole Coulomb-only force).
+        Returns (fn, fdn, ft (3), fd (3), new spring (3), fn_elastic, slip_work, sliding,
+        approach): fn the total normal force on i along n (clamped >= 0), fdn = fn - fn_elastic
+        its dashpot part, ft the total tangential force on i, fd its non-spring part (the
+        tangential dashpot, or the whole Coulomb-only force), approach = -v_n [m/s].
         """
         sqrt_ro = math.sqrt(r_eff * overlap)
         fn_el = hertz_force(overlap, sqrt_ro, e_eff)
         vn_p = vpx * nx + vpy * ny + vpz * nz
+        # overlap at the previous step, from this step's relative displacement: negative on
+        # the step where the contact began
+        ds_n = dsx * nx + dsy * ny + dsz * nz
+        overlap_prev = overlap + ds_n
         fn = fn_el
+        g_mean = 1.0
         if DAMPING:
-            fn = fn_el - viscous_coefficient(dn, m_eff, e_eff, sqrt_ro) * vn_p
+            # the dashpots' delta^(1/4) averaged over the interval the kicks apply them for
+            g_mean = dashpot_interval_factor(overlap, 0.5 * abs(ds_n), overlap_prev < 0.0)
+            fn = fn_el - g_mean * viscous_coefficient(dn, m_eff, e_eff, sqrt_ro) * vn_p
             if fn < 0.0:
                 fn = 0.0
         fdn = fn - fn_el
@@ -191,32 +207,24 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
             vtpz = vpz - vn_p * nz
             ct = 0.0
             if TDAMP:
-                ct = viscous_coefficient(dtf, m_eff, e_eff, sqrt_ro)
+                ct = g_mean * viscous_coefficient(dtf, m_eff, e_eff, sqrt_ro)
             cap = mu * fn_el
             if MINDLIN:
                 ox, oy, oz = rotate_rescale_tangent(sx, sy, sz, nx, ny, nz)
-                ds_n = dsx * nx + dsy * ny + dsz * nz
-                # dF = -Kt v_t dt by the midpoint rule: v_t(n+1/2) dt is the displacement of the
-                # step, so Kt is taken at the overlap of t(n+1/2) (d delta/dt = -v_n); the
-                # end-of-step stiffness would make the spring first order in dt
-                # On the step where the contact began, only the part of the step after first
-                # touch (from the linear overlap crossing) loads the spring.
-                overlap_prev = overlap + ds_n
-                frac = 1.0
-                overlap_mid = overlap + 0.5 * ds_n
-                if overlap_prev < 0.0:
-                    frac = overlap / (overlap - overlap_prev)
-                    overlap_mid = 0.5 * overlap
-                dux = frac * (dsx - ds_n * nx)
-                duy = frac * (dsy - ds_n * ny)
-                duz = frac * (dsz - ds_n * nz)
+                # dF = -int Kt v_t dt over the step: v_t(n+1/2) dt is the displacement of the
+                # step, and Kt is the step's mean stiffness (zero before first touch, so the
+                # step on which the contact began loads the spring only from the touch on)
                 nsx, nsy, nsz, slip_work, sliding = mindlin_update(
-                    ox, oy, oz, mindlin_stiffness(math.sqrt(r_eff * overlap_mid), g_eff),
-                    dux, duy, duz, cap)
+                    ox, oy, oz,
+                    mindlin_stiffness(mean_sqrt_r_overlap(r_eff, overlap_prev, overlap), g_eff),
+                    dsx - ds_n * nx, dsy - ds_n * ny, dsz - ds_n * nz, cap)
                 if TDAMP:
                     fdx = -ct * vtpx
                     fdy = -ct * vtpy
                     fdz = -ct * vtpz
+                    if IN_CAP:
+                        fdx, fdy, fdz, limited = cap_total_force(nsx, nsy, nsz, fdx, fdy, fdz, cap)
+                        sliding = sliding or limited
                 ftx = nsx + fdx
                 fty = nsy + fdy
                 ftz = nsz + fdz
@@ -225,7 +233,8 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                 ftx = fdx
                 fty = fdy
                 ftz = fdz
-        return (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding)
+        return (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding,
+                -vn_p)
 
     @njit(fastmath=FASTMATH, inline="always")
     def increments(pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz,
@@ -278,8 +287,10 @@ def build_contact_pass(spec: ContactSpec):
     accumulating into its own force arrays, so the pass runs in parallel without races and a
     run is bitwise reproducible for a given number of chunks.
     """
-    pp, pp_inc = _make_interaction(spec.tangential, spec.damping, spec.tangential_damping)
-    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping, spec.tangential_damping)
+    pp, pp_inc = _make_interaction(spec.tangential, spec.damping, spec.tangential_damping,
+                                   spec.dashpot_in_cap)
+    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping, spec.tangential_damping,
+                                   spec.dashpot_in_cap)
     lay = spec.layout()
     PP_HIST = spec.tangential == "mindlin"
     PW_HIST = spec.wall_tangential == "mindlin"
@@ -384,6 +395,7 @@ def build_contact_pass(spec: ContactSpec):
             max_ov = 0.0
             max_i = -1
             max_j = -1
+            max_app = 0.0
             # ---------------------------------------------------------- sphere-sphere
             for i in range(chunk_lo[c], chunk_hi[c]):
                 xi = position[i, 0]
@@ -493,7 +505,7 @@ def build_contact_pass(spec: ContactSpec):
                         psy = hist[p, H_FT + 1]
                         psz = hist[p, H_FT + 2]
                     (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
-                     sliding) = pp(nx, ny, nz, overlap, r_eff, m_eff, table[mi, mj, P_E],
+                     sliding, approach) = pp(nx, ny, nz, overlap, r_eff, m_eff, table[mi, mj, P_E],
                                    table[mi, mj, P_G], table[mi, mj, P_MU], table[mi, mj, P_DN],
                                    table[mi, mj, P_DT], dsx, dsy, dsz, vpx, vpy, vpz,
                                    psx, psy, psz)
@@ -546,6 +558,8 @@ def build_contact_pass(spec: ContactSpec):
                         s = table[mi, mj, P_MUR] * fn_el
                         rolli += s
                         roll[j] += s
+                    if approach > max_app:
+                        max_app = approach
                     ratio = overlap / (ri if ri < rj else rj)
                     if not (ratio <= max_ov):
                         max_ov = ratio
@@ -581,20 +595,11 @@ def build_contact_pass(spec: ContactSpec):
                 i = wpair_i[q]
                 w = wpair_w[q]
                 ri = radius[i]
-                # nearest point of the rectangle (clamped to its edges)
-                rx = position[i, 0] - wall_center[w, 0]
-                ry = position[i, 1] - wall_center[w, 1]
-                rz = position[i, 2] - wall_center[w, 2]
-                h = rx * wall_normal[w, 0] + ry * wall_normal[w, 1] + rz * wall_normal[w, 2]
-                s1 = rx * wall_axis1[w, 0] + ry * wall_axis1[w, 1] + rz * wall_axis1[w, 2]
-                s2 = rx * wall_axis2[w, 0] + ry * wall_axis2[w, 1] + rz * wall_axis2[w, 2]
-                s1 = min(max(s1, -wall_half[w, 0]), wall_half[w, 0])
-                s2 = min(max(s2, -wall_half[w, 1]), wall_half[w, 1])
-                dx = rx - s1 * wall_axis1[w, 0] - s2 * wall_axis2[w, 0]
-                dy = ry - s1 * wall_axis1[w, 1] - s2 * wall_axis2[w, 1]
-                dz = rz - s1 * wall_axis1[w, 2] - s2 * wall_axis2[w, 2]
-                dist2 = dx * dx + dy * dy + dz * dz
-                if h <= 0.0 or dist2 >= ri * ri:
+                # the face (signed distance, valid behind the plane) or the nearest rim point
+                overlap, nx, ny, nz, _h = wall_overlap(
+                    position[i, 0], position[i, 1], position[i, 2], wall_center[w], wall_axis1[w],
+                    wall_axis2[w], wall_normal[w], wall_half[w, 0], wall_half[w, 1], ri)
+                if not overlap > 0.0:
                     if TRACK:
                         if wtouch[q]:
                             if LEDGER:
@@ -629,17 +634,6 @@ def build_contact_pass(spec: ContactSpec):
                     if record:
                         wrec[q, R_OVERLAP] = -1.0
                     continue
-                dist = math.sqrt(dist2)
-                if dist > 0.0:
-                    inv = 1.0 / dist
-                    nx = dx * inv
-                    ny = dy * inv
-                    nz = dz * inv
-                else:
-                    nx = wall_normal[w, 0]
-                    ny = wall_normal[w, 1]
-                    nz = wall_normal[w, 2]
-                overlap = ri - dist
                 mi = material[i]
                 mw = wall_material[w]
                 ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
@@ -658,7 +652,7 @@ def build_contact_pass(spec: ContactSpec):
                     psy = whist[q, H_FT + 1]
                     psz = whist[q, H_FT + 2]
                 (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
-                 sliding) = pw(nx, ny, nz, overlap, ri, mass[i], table[mi, mw, P_E],
+                 sliding, approach) = pw(nx, ny, nz, overlap, ri, mass[i], table[mi, mw, P_E],
                                table[mi, mw, P_G], table[mi, mw, P_MU], table[mi, mw, P_DN],
                                table[mi, mw, P_DT], dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
                 if LEDGER:
@@ -708,6 +702,8 @@ def build_contact_pass(spec: ContactSpec):
                     torque[i, 2] -= ri * qz
                 if ROLLING:
                     roll[i] += table[mi, mw, P_MUR] * fn_el
+                if approach > max_app:
+                    max_app = approach
                 ratio = overlap / ri
                 if not (ratio <= max_ov):
                     max_ov = ratio
@@ -742,5 +738,7 @@ def build_contact_pass(spec: ContactSpec):
             diag[c, D_MAX_OVERLAP] = max_ov
             diag[c, D_I] = max_i
             diag[c, D_J] = max_j
+            if max_app > diag[c, D_APPROACH]:
+                diag[c, D_APPROACH] = max_app
 
     return contact_pass

@@ -2,8 +2,15 @@
 
 Each pair of materials (particle-particle or particle-wall) has an ``Interaction``: sliding
 friction mu [1], rolling friction mu_r [m], normal damping given as a restitution coefficient e
-or as Dn [1], and tangential damping Dt [1] (default: Dt = Dn). Entries may name "*" to match
-any material; the most specific entry wins.
+or as Dn [1], and tangential damping Dt [1]. Entries may name "*" to match any material; the
+most specific entry wins.
+
+Tangential damping is off unless given (Dt = 0): the paper gives no value, the Mindlin spring
+dissipates through slip on its own, and a tangential dashpot is a second, rate-dependent
+friction. Given, it acts inside the Coulomb limit (|F_spring + F_dashpot| <= mu F_cn) unless the
+scene asks for the paper's form (``model.coulomb_limit = "spring"``: only the spring is
+capped). The Coulomb-only model, which is a dashpot below its cap, borrows Dt = Dn when none
+is given.
 """
 from __future__ import annotations
 
@@ -51,7 +58,7 @@ class Interaction:
 
     @property
     def dt(self) -> float:
-        return self.dn if self.tangential_damping is None else float(self.tangential_damping)
+        return 0.0 if self.tangential_damping is None else float(self.tangential_damping)
 
 
 def resolve(interactions, a: str, b: str) -> Interaction:

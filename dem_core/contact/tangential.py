@@ -3,6 +3,8 @@
 ``mindlin``: Mindlin-Deresiewicz incremental spring with per-contact history,
 dF_ct = -Kt du_t with Kt = 8 G* sqrt(R* delta) (Mindlin & Deresiewicz 1953; the no-slip
 stiffness used by Di Renzo & Di Maio 2004 and LIGGGHTS), capped by Coulomb |F_ct| <= mu |F_cn|.
+A tangential dashpot, when a scene has one, acts inside the cap (``cap_total_force``) unless the
+scene asks for the paper's form, where it is added outside the cap.
 
 ``coulomb``: history-free Coulomb force regularised by the tangential dashpot,
 F_ct = -min(mu |F_cn|, Ct |v_t|) v_t / |v_t| (the paper's "maximum Coulomb force" model).
@@ -20,16 +22,60 @@ def mindlin_stiffness(sqrt_r_overlap, g_eff):
     return 8.0 * g_eff * sqrt_r_overlap
 
 
+# Taylor coefficients of the mean of sqrt(1 + u) over u in [-r, r] (p = 1/2):
+# 1 + p(p-1)/6 r^2 + p(p-1)(p-2)(p-3)/120 r^4 + O(r^6)
+_SQRT_C2 = 0.5 * (0.5 - 1.0) / 6.0
+_SQRT_C4 = 0.5 * (0.5 - 1.0) * (0.5 - 2.0) * (0.5 - 3.0) / 120.0
+_SQRT_TAYLOR_MAX = 0.25     # truncation error below 2e-6 of the stiffness
+
+
+@njit(**LEAF)
+def mean_sqrt_r_overlap(r_eff, overlap_start, overlap_end):
+    """Mean of sqrt(R* max(delta, 0)) [m] over a step in which delta goes linearly from
+    ``overlap_start`` to ``overlap_end``.
+
+    The Mindlin increment of a step is dF = -int Kt v_t dt = -8 G* v_t dt <sqrt(R* delta)>.
+    The stiffness grows as sqrt(delta) from zero at first touch, so its value at the mid-step
+    overlap makes the spring's first steps wrong by O(dt^(3/2)); the error then stays in the
+    spring for the life of the contact and caps the rebound and the slip work at order 3/2. The
+    mean over the step, exact for a linear delta and zero before touch (the step on which the
+    contact began loads the spring only from the touch on), keeps the spring second order:
+
+        <sqrt delta> = 2/3 (hi^(3/2) - lo^(3/2)) / (hi - lo)
+
+    and, away from the touch (half-width below a quarter of the mid-step overlap), its even
+    Taylor series about the midpoint (free of the cancellation of that difference).
+    """
+    a = overlap_start
+    b = overlap_end
+    mid = 0.5 * (a + b)
+    half = 0.5 * abs(b - a)
+    if a > 0.0 and b > 0.0 and half < _SQRT_TAYLOR_MAX * mid:
+        r = half / mid
+        r2 = r * r
+        return math.sqrt(r_eff * mid) * (1.0 + r2 * (_SQRT_C2 + _SQRT_C4 * r2))
+    pa = a if a > 0.0 else 0.0
+    pb = b if b > 0.0 else 0.0
+    if b == a:
+        return math.sqrt(r_eff * pa)
+    return (2.0 / 3.0) * (math.sqrt(r_eff * pb) * pb - math.sqrt(r_eff * pa) * pa) / (b - a)
+
+
 @njit(**LEAF)
 def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     """Increment a tangential spring force by a tangential displacement and apply Coulomb.
 
     fx, fy, fz : spring force at the start of the step, already in the current tangent plane [N]
     kt : tangential stiffness [N/m]; du : relative tangential displacement of i w.r.t. j [m]
-    cap : Coulomb limit mu |F_cn| [N]
+    cap : Coulomb limit mu |F_cn| at the end of the step [N]
 
-    Returns the new spring force (3 floats), the slip work |F_new| |F_trial - F_new| / kt [J]
-    (>= 0; Luding 2008, YADE ``Law2_ScGeom_FrictPhys_CundallStrack``) and whether it slid.
+    Returns the new spring force (3 floats), the slip work of the step [J] and whether it slid.
+    The slip is the part of the displacement the spring did not take up,
+    s = (|F_trial| - cap) / kt, and its work is booked at the step-averaged limit,
+    1/2 (|F_start| + cap) s (the trapezoid rule, like every other work term: in gross sliding
+    |F_start| is the previous step's limit, so the slip work and the spring's stored work are
+    both second order in dt; the end-of-step limit alone, cap s as in YADE's
+    ``Law2_ScGeom_FrictPhys_CundallStrack``, is first order). It is >= 0.
     """
     tx = fx - kt * dux
     ty = fy - kt * duy
@@ -37,9 +83,32 @@ def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     mag = math.sqrt(tx * tx + ty * ty + tz * tz)
     if mag > cap:
         scale = cap / mag
-        slip_work = cap * (mag - cap) / kt if kt > 0.0 else 0.0
+        slip_work = 0.0
+        if kt > 0.0:
+            start = math.sqrt(fx * fx + fy * fy + fz * fz)
+            slip_work = 0.5 * (start + cap) * (mag - cap) / kt
         return tx * scale, ty * scale, tz * scale, slip_work, True
     return tx, ty, tz, 0.0, False
+
+
+@njit(**LEAF)
+def cap_total_force(sx, sy, sz, dx, dy, dz, cap):
+    """The tangential dashpot inside the Coulomb limit: |F_spring + F_dashpot| <= cap.
+
+    s : spring force, already within the cap [N]; d : the viscous force -Ct v_t [N].
+    Returns the dashpot force actually applied (3 floats) [N] and whether it was limited: when
+    |s + d| > cap the total is scaled radially back onto the cap, and the dashpot supplies
+    what the spring leaves. The applied part still opposes the sliding velocity
+    ((F - s) . d >= 0 for |s| <= cap < |s + d|), so its work is a dissipation.
+    """
+    tx = sx + dx
+    ty = sy + dy
+    tz = sz + dz
+    m2 = tx * tx + ty * ty + tz * tz
+    if m2 > cap * cap:
+        scale = cap / math.sqrt(m2)
+        return tx * scale - sx, ty * scale - sy, tz * scale - sz, True
+    return dx, dy, dz, False
 
 
 @njit(**LEAF)

@@ -45,6 +45,9 @@ PROTOCOL_DEFAULTS = {
     "kinetic_ratio": 1e-3,
     "deposition_kinetic_ratio": 1e-3,
     "preparation_courant": 0.4,
+    # deposition and consolidation only shape the packing: their impacts are resolved more
+    # coarsely than the shear phase's (simulation.min_steps_per_contact) before a warning
+    "preparation_min_steps_per_contact": 10.0,
     "servo_relax": 0.5,
     "servo_max_speed": 0.05,
     "samples": 300,
@@ -171,18 +174,27 @@ class ShearBox:
         self._sim_args = dict(radius=radius, particle_material=self.particle_material,
                               materials=mats, walls=walls, interactions=its,
                               ledger=d["model"]["ledger"], particle_energy=d["model"]["particle_energy"],
+                              coulomb_limit=d["model"]["coulomb_limit"],
                               courant=pr["preparation_courant"], gravity=sim_t["gravity"],
                               skin=sim_t.get("skin"),
                               threads=threads if threads is not None else sim_t["threads"],
                               max_overlap_ratio=d["watchdog"]["max_overlap_ratio"],
                               max_speed=d["watchdog"].get("max_speed"),
-                              max_energy_growth=d["watchdog"].get("max_energy_growth", 0.5),
+                              max_energy_growth=d["watchdog"].get("max_energy_growth"),
+                              energy_warning=d["watchdog"].get("energy_warning"),
+                              max_courant=sim_t.get("max_courant"),
+                              min_steps_per_contact=pr["preparation_min_steps_per_contact"],
                               domain=(lo, hi))
         self.sim = Simulation(position=pos, tangential=self.prep_tangential, **self._sim_args)
         from ..contact.params import resolve
 
         self.shear_friction = resolve(self.interactions, self.particle_material, self.particle_material).friction
-        self.shear_courant = float(sim_t.get("courant", 0.2))
+        from ..watchdog import MIN_STEPS_PER_CONTACT
+
+        self.shear_min_steps = float(sim_t.get("min_steps_per_contact", MIN_STEPS_PER_CONTACT))
+        self.shear_courant = sim_t.get("courant", 0.2)
+        if self.shear_courant != "auto":
+            self.shear_courant = float(self.shear_courant)
         from ..integrate import check_courant
 
         check_courant(self.shear_courant)
@@ -368,6 +380,7 @@ class ShearBox:
             raise RuntimeError("shear() needs a consolidated sample")
         self.switch_model(self.shear_tangential, writer)
         sim, pr = self.sim, self.protocol
+        sim.min_steps_per_contact = self.shear_min_steps
         sim.set_time_step(courant=self.shear_courant)
         imax = float(pr["max_inertial_number"])
         rate_max = imax / (self.mean_diameter * math.sqrt(self.density / self.normal_stress))
@@ -516,6 +529,12 @@ def analyse(path_or_ds, residual_fraction=0.2):
         "servo_max_deviation": float(np.nanmax(np.abs(sigma - target)) / target),
         "formula5_max_mismatch": (float(np.nanmax(np.abs(f_st - f_sb)[steady])) / peak_force
                                   if peak_force > 0 and steady.any() else math.nan),
+        # the same at 95 % of the samples: single rearrangements (a real momentum change of a
+        # small box, F_st - F_sb = dPx/dt) set the maxima; these say whether it shears
+        # quasi-statically the rest of the time
+        "servo_p95_deviation": float(np.nanpercentile(np.abs(sigma - target), 95) / target),
+        "formula5_p95_mismatch": (float(np.nanpercentile(np.abs(f_st - f_sb)[steady], 95)) / peak_force
+                                  if peak_force > 0 and steady.any() else math.nan),
         "formula5_startup_mismatch": float(np.nanmax(np.abs(f_st - f_sb)) / peak_force) if peak_force > 0 else math.nan,
         "shear_work": work, "shear_dissipation": d_diss,
         "shear_closure_residual": residual,
@@ -525,22 +544,28 @@ def analyse(path_or_ds, residual_fraction=0.2):
     }
 
 
-def accuracy_warnings(summary, sim, closure=1e-2, servo=0.02, balance=0.02, inertial=1e-3):
-    """Plain-language warnings when a finished run's numbers cannot be trusted."""
+def accuracy_warnings(summary, sim, closure=1e-2, servo=0.02, balance=0.02, inertial=1e-3, events=5.0):
+    """Plain-language warnings when a finished run's numbers cannot be trusted.
+
+    The servo and the Formula 5 balance are judged at 95 % of the shear samples against
+    ``servo`` and ``balance``, and at every sample against ``events`` times those: a single
+    rearrangement of a small sample is a real, brief momentum change, not a dynamic test."""
     out = []
     c = summary.get("shear_closure_relative_to_work", 0.0)
     if c == c and c > closure:
         out.append(f"the shear-phase closure residual is {c:.2e} of the boundary work (> {closure:.0e}): "
                    f"the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too coarse for this load; "
                    "reduce simulation.courant")
-    d = summary.get("servo_max_deviation", 0.0)
-    if d == d and d > servo:
-        out.append(f"the cap held sigma_n only within {d:.1%} (> {servo:.0%}): the sample response is "
-                   "too dynamic for the servo; reduce the shear speed or the Courant number")
-    f = summary.get("formula5_max_mismatch", 0.0)
-    if f == f and f > balance:
-        out.append(f"F_st and F_sb differ by up to {f:.1%} of the peak shear force (> {balance:.0%}): "
-                   "the test is not quasi-static; reduce the shear speed or the Courant number")
+    d95, d = summary.get("servo_p95_deviation", 0.0), summary.get("servo_max_deviation", 0.0)
+    if (d95 == d95 and d95 > servo) or (d == d and d > events * servo):
+        out.append(f"the cap held sigma_n within {d95:.1%} at 95 % of the samples and {d:.1%} at worst "
+                   f"(> {servo:.0%} / {events * servo:.0%}): the sample response is too dynamic for the servo; "
+                   "reduce the shear speed or the Courant number")
+    f95, f = summary.get("formula5_p95_mismatch", 0.0), summary.get("formula5_max_mismatch", 0.0)
+    if (f95 == f95 and f95 > balance) or (f == f and f > events * balance):
+        out.append(f"F_st and F_sb differ by {f95:.1%} of the peak shear force at 95 % of the samples and by "
+                   f"{f:.1%} at worst (> {balance:.0%} / {events * balance:.0%}): the test is not "
+                   "quasi-static; reduce the shear speed or the Courant number")
     i = summary.get("max_inertial_number", 0.0)
     if i == i and i > 1.2 * inertial:
         out.append(f"the inertial number reached {i:.2e} (> {inertial:.0e}): not quasi-static")
@@ -631,7 +656,8 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
         nc.setncattr("summary", json.dumps(summary))
     log("summary: peak stress ratio {peak_stress_ratio:.4f} at gamma = {shear_strain_at_peak:.4f} "
         "(vertical strain {vertical_strain_at_peak:+.4f}); residual {residual_stress_ratio:.4f}; "
-        "dilation at end {final_vertical_strain:+.4f}; servo within {servo_max_deviation:.2%}; "
-        "F_st vs F_sb within {formula5_max_mismatch:.2%} of peak; shear-phase closure residual "
+        "dilation at end {final_vertical_strain:+.4f}; servo within {servo_p95_deviation:.2%} "
+        "(95 % of samples; {servo_max_deviation:.2%} at worst); F_st vs F_sb within "
+        "{formula5_p95_mismatch:.2%} of peak (95 %; {formula5_max_mismatch:.2%} at worst); shear-phase closure residual "
         "{shear_closure_relative_to_work:.2e} of the boundary work; wall time {wall_seconds:.1f} s".format(**summary))
     return summary

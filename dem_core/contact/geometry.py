@@ -1,0 +1,65 @@
+"""Sphere-wall contact geometry (walls are finite one-sided rectangles, ``dem_core.walls``).
+
+A sphere over the face of a wall (its centre projects inside the rectangle) touches the face:
+the overlap is R - h with h the signed distance of the centre from the plane (positive on the
+sample side) and the normal is the wall's. This holds behind the plane too (h < 0, overlap
+> R): a sphere whose centre has been driven across the plane is still pushed back out, and its
+overlap ratio above 1 stops the run (the watchdog), so a sphere can never pass through a wall
+unnoticed. A sphere beside the face touches the nearest point of the rim, from the sample side
+only (h > 0): the rims close the openings of a shear box, and a sphere behind a wall and
+outside its face is simply outside the scene.
+"""
+import math
+
+from numba import njit
+
+from .._config import LEAF
+
+
+@njit(**LEAF)
+def wall_overlap(px, py, pz, center, axis1, axis2, normal, half1, half2, radius):
+    """Overlap [m] of a sphere (centre p, ``radius``) with a wall, and the unit contact normal
+    (from the wall to the centre). A negative overlap is the gap; returns (overlap, nx, ny, nz, h)
+    with h the signed height of the centre above the wall's plane [m]."""
+    rx = px - center[0]
+    ry = py - center[1]
+    rz = pz - center[2]
+    h = rx * normal[0] + ry * normal[1] + rz * normal[2]
+    s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
+    s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
+    if abs(s1) <= half1 and abs(s2) <= half2:
+        return radius - h, normal[0], normal[1], normal[2], h
+    if h <= 0.0:
+        return -math.inf, normal[0], normal[1], normal[2], h
+    s1 = min(max(s1, -half1), half1)
+    s2 = min(max(s2, -half2), half2)
+    dx = rx - s1 * axis1[0] - s2 * axis2[0]
+    dy = ry - s1 * axis1[1] - s2 * axis2[1]
+    dz = rz - s1 * axis1[2] - s2 * axis2[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    # d >= h > 0 here (the centre lies beside the face, in front of the plane)
+    return radius - d, dx / d, dy / d, dz / d, h
+
+
+@njit(**LEAF)
+def wall_candidate(px, py, pz, center, axis1, axis2, normal, half1, half2, radius, skin):
+    """Whether a sphere may touch a wall before it has moved ``skin`` / 2 (with the wall's own
+    motion inside the skin, see ``neighbors``): over the face at any depth, or beside it within
+    ``skin`` of the rim from in front of the plane or from up to ``skin`` behind it (such a
+    sphere may come round in front)."""
+    rx = px - center[0]
+    ry = py - center[1]
+    rz = pz - center[2]
+    h = rx * normal[0] + ry * normal[1] + rz * normal[2]
+    s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
+    s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
+    if abs(s1) <= half1 and abs(s2) <= half2:
+        return h < radius + skin
+    if h <= -skin:
+        return False
+    s1 = min(max(s1, -half1), half1)
+    s2 = min(max(s2, -half2), half2)
+    dx = rx - s1 * axis1[0] - s2 * axis2[0]
+    dy = ry - s1 * axis1[1] - s2 * axis2[1]
+    dz = rz - s1 * axis1[2] - s2 * axis2[2]
+    return dx * dx + dy * dy + dz * dz < (radius + skin) * (radius + skin)

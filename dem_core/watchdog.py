@@ -1,0 +1,300 @@
+"""Run health between samples: steps per contact and the time-step rule, energy creation,
+spheres that leave the scene, and stop messages that name the real cause.
+
+Everything here runs in Python at sample steps (``Simulation.advance``), on numbers the
+compiled step loop already keeps; nothing adds work to the step loop but one running maximum
+(the largest approach speed of any contact, ``D_APPROACH``).
+
+* **Steps per contact.** A Hertz contact at approach speed v lasts t_c(v) = 2.94 delta_max / v
+  = k v^(-1/5) (``materials.hertz_impact``); k is smallest for the smallest spheres of the
+  softest pair, so ``contact_time_coefficient`` takes the minimum over every pair of particle
+  materials (each at its smallest radius) and every particle-wall pair. At the start the speeds
+  that can meet are bounded by max(2 v_max, v_max + v_wall); at each sample the largest
+  approach speed any contact had since the previous one is measured. A contact resolved by
+  fewer than ``min_steps_per_contact`` steps (default 30) gets a warning that names the speed
+  and the Courant number that would resolve it; ``simulation.courant = "auto"`` sets
+  dt = min(C_max T_R, t_c(v) / N_min) at the start and at every sample instead (v the bound
+  above, at least the measured speed).
+* **Energy creation.** W_b - dE_state - D is what the particles hold beyond what the walls and
+  gravity gave them, model term X_t included (a Mindlin spring that returns more work than it
+  took creates energy, and subtracting X_t would hide it). Above ``energy_warning`` (1 %) of
+  the energy exchanged the run warns, naming the fastest particle and the contacts involved;
+  above ``max_energy_growth`` (10 %) it stops. A closure residual that says the integrator
+  lost more than ``energy_warning`` warns too.
+* **Leaving the scene.** Every scene with walls is checked at each sample: a centre behind a
+  wall's plane over its face, or outside the box the walls close (axes with walls facing both
+  ways), stops the run naming the particle and the wall. (A sphere over a face is pushed back
+  from any depth, see ``contact.geometry``; this catches one that crossed a wall within one
+  step.) A particle that moves more than ``STEP_TRAVEL`` of the smallest radius in one step is
+  stopped before it can do so.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from .errors import GrainlabWarning, SimulationError
+from .materials import hertz_impact
+
+MIN_STEPS_PER_CONTACT = 30.0
+AUTO_MAX_COURANT = 0.5
+STEP_TRAVEL = 0.5          # largest travel per step, in units of the smallest radius
+ENERGY_WARNING = 0.01      # energy created, relative to the energy exchanged: warn
+ENERGY_STOP = 0.1          # ... stop (``watchdog.max_energy_growth``)
+
+
+# --------------------------------------------------------------------------- contact time
+def contact_time_coefficient(sim) -> float:
+    """k [s (m/s)^(1/5)] with the shortest Hertz contact of the scene t_c(v) = k v^(-1/5)."""
+    from .contact.model import P_E
+
+    P = sim.P
+    best = math.inf
+    classes = []
+    for a in np.unique(P.material):
+        sel = P.material == a
+        k = int(np.argmin(np.where(sel, P.radius, np.inf)))
+        classes.append((int(a), float(P.radius[k]), float(P.mass[k])))
+    for ia, (a, ra, ma) in enumerate(classes):
+        for b, rb, mb in classes[ia:]:
+            m_eff, r_eff = ma * mb / (ma + mb), ra * rb / (ra + rb)
+            best = min(best, hertz_impact(m_eff, r_eff, float(sim.table[a, b, P_E]), 1.0).contact_time)
+        for w in np.unique(sim.W.material):
+            e_eff = float(sim.table[a, int(w), P_E])
+            best = min(best, hertz_impact(ma, ra, e_eff, 1.0).contact_time)
+    return best
+
+
+def contact_time(sim, speed: float) -> float:
+    """Shortest Hertz contact duration of the scene at approach speed ``speed`` [s]."""
+    return sim.contact_time_coefficient * speed ** -0.2 if speed > 0.0 else math.inf
+
+
+def speed_bound(sim) -> float:
+    """Bound on the approach speed of a contact that could form now [m/s]: two spheres meeting
+    head on at the largest speed, or the fastest sphere meeting the fastest wall."""
+    v = np.sqrt(np.einsum("ij,ij->i", sim.P.velocity, sim.P.velocity))
+    vmax = float(v.max()) if v.size else 0.0
+    vwall = float(np.sqrt((sim.W.velocity ** 2).sum(axis=1)).max()) if sim.W.velocity.shape[0] else 0.0
+    pairs = 2.0 * vmax if v.size > 1 else 0.0
+    return max(pairs, vmax + vwall if sim.W.velocity.shape[0] else 0.0)
+
+
+def auto_dt(sim, speed: float) -> float:
+    return min(sim.max_courant * sim.rayleigh_time, contact_time(sim, speed) / sim.min_steps_per_contact)
+
+
+def check_time_step(sim, initial: bool = False) -> None:
+    """The time-step rule at a sample (or at the start): measure, warn, or adapt dt."""
+    from .contact.model import D_APPROACH
+
+    diag = sim.K.diag
+    measured = float(diag[:, D_APPROACH].max()) if diag.shape[0] else 0.0
+    diag[:, D_APPROACH] = 0.0
+    sim.max_approach_speed = measured
+    sim.run_max_approach_speed = max(sim.run_max_approach_speed, measured)
+    sim.steps_per_contact = contact_time(sim, measured) / sim.dt
+    bound = speed_bound(sim)
+    if sim.auto_courant:
+        # a contact that began at speed v lasts t_c(v): until then dt stays short enough for it
+        # (the spheres of a contact slow down, but its duration was set at the touch)
+        now = sim.time
+        if measured > 0.0:
+            sim._recent_impacts.append((now, measured))
+        sim._recent_impacts = [(t, v) for t, v in sim._recent_impacts if now - t <= 2.0 * contact_time(sim, v)]
+        speed = max([bound] + [v for _t, v in sim._recent_impacts])
+        dt = auto_dt(sim, speed)
+        if abs(dt / sim.dt - 1.0) > 0.02:
+            sim.set_time_step(dt=dt, auto=True)
+        return
+    speed = bound if initial else measured
+    steps = contact_time(sim, speed) / sim.dt
+    if steps >= sim.min_steps_per_contact:
+        return
+    need = contact_time(sim, speed) / sim.min_steps_per_contact / sim.rayleigh_time
+    when = (f"the initial speeds let contacts form at up to {speed:.3g} m/s" if initial else
+            f"contacts formed at up to {speed:.3g} m/s (by step {sim.step}, t = {sim.time:.4g} s)")
+    sim.warn("steps_per_contact",
+             f"{when}: such a contact lasts {contact_time(sim, speed):.3g} s, only {steps:.1f} "
+             f"steps of dt = {sim.dt:.3g} s (C = {sim.courant:.3g}); at least "
+             f"{sim.min_steps_per_contact:g} are needed (30 keep a restitution of 0.2 within 1 %): set simulation.courant "
+             f"<= {need:.3g} or simulation.courant = \"auto\"", worse_than=steps)
+
+
+# --------------------------------------------------------------------------- energy
+def check_energy(sim) -> None:
+    """Energy the particles hold beyond what walls and gravity gave them: warn, or stop."""
+    from .ledger import MODEL, energy_scale
+
+    if not sim.spec.ledger:
+        return
+    e = sim.energies()
+    residual, _rel = sim.closure(e)
+    i = sim.initial
+    created = -(residual + sum(e[k] - i[k] for k in MODEL))
+    scale = energy_scale(e, i)
+    ratio = created / scale
+    if residual > sim.energy_warning * scale:
+        sim.warn("closure", f"the ledger does not close: by step {sim.step} (t = {sim.time:.6g} s) the "
+                 f"integrator lost {residual:.3e} J that no term books ({residual / scale:.3g} of the "
+                 f"{scale:.3e} J exchanged); the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too "
+                 "coarse for this scene: lower simulation.courant or set it to \"auto\"",
+                 worse_than=-residual / scale)
+    if ratio <= min(sim.energy_warning, sim.max_energy_growth):
+        return
+    text = (f"by step {sim.step} (t = {sim.time:.6g} s) the particles hold {created:.3e} J more than the "
+            f"walls and gravity gave them ({ratio:.3g} of the {scale:.3e} J exchanged; model term "
+            f"X_t {sum(e[k] - i[k] for k in MODEL):+.3e} J included): {energy_suspects(sim)}; "
+            f"the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too coarse for this scene: "
+            f"lower simulation.courant or set it to \"auto\"")
+    if ratio > sim.max_energy_growth:
+        raise SimulationError(f"energy runaway {text}", step=sim.step, particles=sim._suspect_ids)
+    sim.warn("energy", f"energy created {text}", worse_than=-ratio)
+
+
+def energy_suspects(sim) -> str:
+    """The fastest particle and the contacts most likely to have created the energy."""
+    P, K = sim.P, sim.K
+    v2 = (P.velocity ** 2).sum(axis=1)
+    k = int(np.nanargmax(np.where(np.isfinite(v2), v2, np.inf)))
+    parts = [f"fastest particle {int(P.pid[k])} at {math.sqrt(v2[k]):.3g} m/s"]
+    ids = [int(P.pid[k])]
+    c = int(np.argmax(K.diag[:, 0])) if K.diag.shape[0] else 0
+    i, j = int(K.diag[c, 1]), int(K.diag[c, 2])
+    if i >= 0 and K.diag[c, 0] > 0:
+        parts.append(f"largest overlap {K.diag[c, 0]:.3g} R between {_who(sim, i, j)}")
+        ids.append(int(P.pid[i]))
+    from .contact.model import PP_SEPARATION
+
+    share = K.dissipation[..., PP_SEPARATION].sum(axis=0)
+    if sim.spec.particle_energy and share.size and share.min() < 0.0:
+        worst = np.argsort(share)[:3]
+        worst = [w for w in worst if share[w] < 0.0]
+        parts.append("contacts that gave back more spring work than they took, at particles "
+                     + ", ".join(f"{int(P.pid[w])} ({share[w]:.2e} J)" for w in worst))
+        ids += [int(P.pid[w]) for w in worst]
+    sim._suspect_ids = ids
+    return "; ".join(parts)
+
+
+def _who(sim, i, j) -> str:
+    if j >= 0:
+        return f"particles {int(sim.P.pid[i])} and {int(sim.P.pid[j])}"
+    return f"particle {int(sim.P.pid[i])} and wall '{sim.walls[-1 - j].name}'"
+
+
+# --------------------------------------------------------------------------- leaving the scene
+def closed_box(sim) -> tuple:
+    """Lower and upper bounds of the box the walls close now, per axis (+-inf where open):
+    axis k is closed when walls face +e_k and -e_k; margin 2 R_max + skin."""
+    W = sim.W
+    lo = np.full(3, -np.inf)
+    hi = np.full(3, np.inf)
+    margin = 2.0 * float(sim.P.radius.max()) + sim.skin
+    for k in range(3):
+        up = W.normal[:, k] > 0.999
+        down = W.normal[:, k] < -0.999
+        if up.any() and down.any():
+            lo[k] = W.center[up, k].min() - margin
+            hi[k] = W.center[down, k].max() + margin
+    return lo, hi
+
+
+def check_inside(sim, during_run: bool = True) -> None:
+    """Stop (or refuse, before the run) a particle behind a wall over its face, or outside the
+    box the walls close or the scene's own domain."""
+    from .errors import SceneError
+
+    P, W = sim.P, sim.W
+    err = SimulationError if during_run else SceneError
+    when = f" at step {sim.step} (t = {sim.time:.6g} s)" if during_run else ""
+    for w in range(W.center.shape[0]):
+        r = P.position - W.center[w]
+        h = r @ W.normal[w]
+        inside = (np.abs(r @ W.axis1[w]) <= W.half[w, 0]) & (np.abs(r @ W.axis2[w]) <= W.half[w, 1])
+        behind = inside & (h < 0.0)
+        if np.any(behind):
+            i = int(np.flatnonzero(behind)[0])
+            pid = int(P.pid[i])
+            why = (f"it passed through the wall (moving {np.linalg.norm(P.velocity[i]):.3g} m/s, "
+                   f"{np.linalg.norm(P.velocity[i]) * sim.dt / P.radius[i]:.3g} radii per step)"
+                   if during_run else "outside the box")
+            msg = (f"particle {pid} at {P.position[i].tolist()} lies {-h[i]:.3g} m behind wall "
+                   f"'{sim.walls[w].name}'{when}: {why}")
+            raise err(msg, step=sim.step, particles=[pid]) if during_run else err(msg)
+    boxes = [("the box its walls close", *closed_box(sim))]
+    if sim.domain is not None:
+        boxes.append(("the domain", *sim.domain))
+    for label, lo, hi in boxes:
+        out = np.any((P.position < lo) | (P.position > hi), axis=1)
+        if np.any(out):
+            idx = np.flatnonzero(out)
+            ids = [int(P.pid[i]) for i in idx[:10]]
+            bounds = f"{np.round(lo, 9).tolist()} .. {np.round(hi, 9).tolist()}"
+            msg = (f"{idx.size} particle(s) left {label} ({bounds}){when}: particle ids {ids}; first "
+                   f"at {P.position[idx[0]].tolist()}")
+            raise err(msg, step=sim.step, particles=ids) if during_run else err(msg)
+
+
+def step_speed_limit(sim) -> float:
+    """The speed [m/s] at which a particle would move ``STEP_TRAVEL`` smallest radii in a step."""
+    return STEP_TRAVEL * float(sim.P.radius.min()) / sim.dt
+
+
+# --------------------------------------------------------------------------- stop messages
+def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
+    """Why the overlap of the pair (i, j) (j = -1 - w for wall w) ran away: the Hertz overlap
+    of an impact at the pair's speed, the steps per contact at that speed, or a load."""
+    from .contact.geometry import wall_overlap
+    from .contact.model import D_APPROACH, P_E
+
+    P, W = sim.P, sim.W
+    ri = float(P.radius[i])
+    if j >= 0:
+        d = P.position[i] - P.position[j]
+        n = d / np.linalg.norm(d)
+        vn = float((P.velocity[i] - P.velocity[j]) @ n)
+        rj = float(P.radius[j])
+        r_eff = ri * rj / (ri + rj)
+        m_eff = float(P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]))
+        e_eff = float(sim.table[P.material[i], P.material[j], P_E])
+        overlap = ri + rj - float(np.linalg.norm(d))
+        r_small = min(ri, rj)
+        behind = ""
+    else:
+        w = -1 - j
+        overlap, nx, ny, nz, h = wall_overlap(*P.position[i], W.center[w], W.axis1[w], W.axis2[w],
+                                              W.normal[w], W.half[w, 0], W.half[w, 1], ri)
+        vn = float((P.velocity[i] - W.velocity[w]) @ np.array([nx, ny, nz]))
+        r_eff, m_eff, r_small = ri, float(P.mass[i]), ri
+        e_eff = float(sim.table[P.material[i], W.material[w], P_E])
+        behind = (f"its centre is {-h:.3g} m behind the wall's plane, being driven through the "
+                  "wall;" if h < 0 else "")
+    # the speed the pair met at: at most the fastest approach of any contact so far in the run
+    # (the running maximum of D_APPROACH), at least the pair's own approach now
+    speed = max(-vn, sim.run_max_approach_speed, float(sim.K.diag[:, D_APPROACH].max()))
+    limit = sim.limits[0]
+    where = behind + " " if behind else ""
+    if not speed > 0.0:
+        return f" {where}no contact is approaching: a sustained load drives it"
+    imp = hertz_impact(m_eff, r_eff, e_eff, speed)
+    ratio_hertz = imp.max_overlap / r_small
+    steps = imp.contact_time / sim.dt
+    if ratio_hertz > limit:
+        more = ("" if limit >= 1.0 else ", or raise watchdog.max_overlap_ratio (at most 1)")
+        return (f" {where}a genuine Hertz overlap: at {speed:.3g} m/s (the fastest approach so far) "
+                f"this contact (E* = {e_eff:.3g} Pa) overlaps {ratio_hertz:.3g} of the radius, beyond "
+                f"the limit {limit:.3g}, whatever the time step: use a stiffer material or a lower "
+                f"speed{more}")
+    if steps < sim.min_steps_per_contact:
+        need = imp.contact_time / sim.min_steps_per_contact / sim.rayleigh_time
+        return (f" {where}the time step is too coarse for this impact: at {speed:.3g} m/s (the fastest "
+                f"approach so far) the contact lasts {steps:.1f} steps of {sim.dt:.3g} s and Hertz "
+                f"allows only {ratio_hertz:.3g} R; set simulation.courant <= {need:.3g} or \"auto\"")
+    return (f" {where}not an impact (the fastest approach so far, {speed:.3g} m/s, gives a Hertz "
+            f"overlap of {ratio_hertz:.3g} R in {steps:.0f} steps): a sustained load drives it, for "
+            "example a sphere pinched between walls, a wall pressing faster than the sample can "
+            f"respond, or a step too long for the stiffness of a dense packing under load (C = "
+            f"{sim.courant:.3g}: try a smaller simulation.courant)")
