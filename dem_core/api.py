@@ -49,7 +49,7 @@ def run(scene, output, *, progress=True, threads=None, log=print):
     writer.frame("run")
     status = "complete"
     try:
-        run_phase(sim, writer, steps=steps, sample_every=sample_every, frames=out["frames"],
+        run_phase(sim, writer, duration=duration, sample_every=sample_every, frames=out["frames"],
                   phase="run", progress=progress)
     except SimulationError as exc:
         status = f"failed: {exc}"

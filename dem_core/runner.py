@@ -21,22 +21,30 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
               on_sample=None):
     """Advance ``sim`` by ``duration`` [s] (or ``steps``) or until ``stop(sim)`` is true.
 
-    sample_every : steps between time samples (default: 1/500 of the phase)
+    sample_every : steps between time samples (default: 1/500 of the phase); with
+        ``duration``, the same share of the phase in simulated time, so that a time step that
+        changes during the phase (``simulation.courant = "auto"``) keeps the sampling in time
     frames : number of frames (snapshots with contacts) spread over the phase
     stop : callable checked at every sample; with it, ``max_duration`` [s] bounds the phase
     extra : callable(sim) -> dict of extra time series for the writer
+    A phase given as a duration ends at that simulated time whatever dt does on the way.
     Returns the number of steps taken.
     """
     dt = sim.dt
+    t_end = None
     if steps is None:
         span = duration if duration is not None else max_duration
         if span is None:
             raise ValueError("run_phase needs duration, steps or max_duration")
+        t_end = sim.time + float(span)
         steps = max(1, int(round(span / dt)))
     steps = int(steps)
     if sample_every is None:
         sample_every = max(1, steps // 500)
     sample_every = max(1, int(sample_every))
+    # the phase measured in the unit it is given in: steps, or simulated time
+    span = steps if t_end is None else t_end - sim.time
+    every = sample_every if t_end is None else sample_every * dt
     n_samples = math.ceil(steps / sample_every)
     frame_at = set()
     if frames:
@@ -46,12 +54,24 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
     done = 0
     k = 0
     last_post = 0.0
+    start = sim.time
     from .errors import SimulationError as _SimErr
 
+    def left():
+        """What remains of the phase, in steps at the current dt."""
+        if t_end is None:
+            return steps - done
+        return int(round((t_end - sim.time) / sim.dt))
+
     try:
-        while done < steps:
-            n = min(sample_every, steps - done)
-            record = k in frame_at
+        while left() > 0:
+            n = min(sample_every if t_end is None else max(1, int(round(every / sim.dt))), left())
+            # the sample index the phase has reached (in its own unit), and frames by it
+            reached = (done + n) if t_end is None else (sim.time + n * sim.dt - start)
+            index = min(n_samples - 1, math.ceil(reached / every - 1e-9) - 1)
+            due = {f for f in frame_at if f <= index}
+            record = bool(due)
+            frame_at -= due
             try:
                 sim.advance(n, record=record)
             except _SimErr:
@@ -65,6 +85,8 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                         pass
                 raise
             done += n
+            if t_end is not None and bar.total != done + left():
+                bar.total = done + left()          # the step count follows dt
             bar.update(n)
             ex = extra(sim) if extra is not None else None
             if writer is not None:

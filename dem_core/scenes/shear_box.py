@@ -420,8 +420,9 @@ class ShearBox:
             box.u = float(s.W.center[s.wall_index["upper_left"], 0]) - box.x0
             return old_extra(s)
 
-        run_phase(sim, writer, steps=steps, sample_every=max(1, steps // n_samples),
-                  frames=int(pr["frames"]), phase="shear", extra=extra, progress=progress, desc="shear")
+        run_phase(sim, writer, steps=None if sim.auto_courant else steps, duration=duration,
+                  sample_every=max(1, steps // n_samples), frames=int(pr["frames"]), phase="shear",
+                  extra=extra, progress=progress, desc="shear")
         for name in UPPER_WALLS:
             sim.fix_wall(name)
 
