@@ -12,8 +12,8 @@ Conventions (SI units, float64):
   The suite runs at ``DEFAULT_COURANT`` unless told otherwise. The choice is set by the
   tightest case: the oblique impact at 5 degrees (Test 4), where the contact sticks first, so
   the rebound spin integrates the Mindlin spring (second order in dt, see
-  ``oblique_convergence``); at C = 0.05 it is within 0.3 % of the oracle, at C = 0.1 within
-  1.5 %. The Hertz quantities of Tests 1-2 are within 0.05 % already at C = 0.1.
+  ``impact_reference.convergence``); at C = 0.05 (88 steps per contact) it is within 0.12 %
+  of the oracle. The Hertz quantities of Tests 1-2 are within 0.02 % at C = 0.05.
 * Measurements are taken from the solver's own state: positions and velocities
   (``Simulation.state_by_id``), contact forces (``Simulation.contacts``) and the ledger
   (``Simulation.energies``), one step at a time where a time history is needed.
@@ -33,6 +33,7 @@ import numpy as np
 from .contact.params import Interaction
 from .impact_reference import convergence as ledger_convergence
 from .impact_reference import ORDER_MIN, oblique_reference, print_convergence
+from .watchdog import MIN_STEPS_PER_CONTACT
 from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
                         hertz_impact, hertz_stiffness, sphere_mass)
 from .scenes import impacts as scenes
@@ -440,7 +441,7 @@ def energy_conservation(courants=ENERGY_COURANTS, steps=100_000, n=216, seed=1,
       time: each collision leaves an error of random sign, so the end value alone is a single
       random-walk draw; the sum of squares averages over every collision.
     """
-    drifts, rms, nsteps = [], [], []
+    drifts, rms, nsteps, fewest = [], [], [], []
     c0 = courants[0]
     duration = None
     for C in courants:
@@ -452,21 +453,24 @@ def energy_conservation(courants=ENERGY_COURANTS, steps=100_000, n=216, seed=1,
         e0 = _total_energy(sim.initial)
         values = [e0]
         drift = None
+        low = math.inf
         while sim.step < total:
             sim.advance(min(per, total - sim.step))
             values.append(_total_energy(sim.energies()))
+            low = min(low, sim.steps_per_contact)
             if drift is None and sim.step >= steps:
                 drift = abs(values[-1] / e0 - 1.0) * 1e5 / sim.step
         values = np.array(values) / e0
         drifts.append(drift)
         rms.append(float(np.sqrt(np.sum(np.diff(values) ** 2))))
         nsteps.append(total)
+        fewest.append(low)
     order = math.log(rms[0] / rms[1]) / math.log(courants[0] / courants[1])
     res = EnergyResult(tuple(courants), tuple(nsteps), tuple(drifts), tuple(rms), order, n)
     res.checks = [Check("energy", f"|dE|/E per 1e5 steps, C={C:g}", 0.0, d, TOL_ENERGY_DRIFT,
-                        mode="abs") for C, d in zip(courants, drifts)]
+                        mode="abs", steps=f) for C, d, f in zip(courants, drifts, fewest)]
     res.checks.append(Check("energy", f"order of energy error in dt (C={c0:g}/{courants[1]:g})",
-                            2.0, order, TOL_ENERGY_ORDER, mode="abs"))
+                            2.0, order, TOL_ENERGY_ORDER, mode="abs", steps=min(fewest)))
     return res
 
 
@@ -635,6 +639,17 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
     (courant, courant / 2) when one is given. ``quick``: Test 3 at 3.9 m/s only, Test 4 at
     five angles, and a shorter energy run (2e4 steps).
     """
+    import warnings
+
+    from .errors import GrainlabWarning
+
+    with warnings.catch_warnings():
+        # the cases run at chosen steps per contact on purpose; the table says how many
+        warnings.simplefilter("ignore", GrainlabWarning)
+        return _run_verification(courant, quick, out)
+
+
+def _run_verification(courant, quick, out) -> bool:
     C = _courant(courant)
     energy_c = ENERGY_COURANTS if courant is None else (C, 0.5 * C)
     t0 = time.perf_counter()
@@ -663,6 +678,10 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
     conv = ledger_convergence(phases=LEDGER_QUICK_PHASES if quick else LEDGER_PHASES)
     checks += order_checks(conv)
     print_table(checks, out)
+    print("steps/contact: time steps within the contact of the case, or, for the many-sphere cases, "
+          "the fewest any impact had (the shortest Hertz contact at the fastest approach); the "
+          f"production minimum is {MIN_STEPS_PER_CONTACT:g}, the conservation cases run coarser on "
+          "purpose", file=out)
     n_fail = sum(not c.passed for c in checks)
     print(f"\n{len(checks) - n_fail}/{len(checks)} checks passed in {time.perf_counter() - t0:.1f} s"
           f"; energy error RMS {er.error_rms[0]:.3g} (C={er.courants[0]:g}) and "
