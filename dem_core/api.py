@@ -32,8 +32,11 @@ def run(scene, output, *, progress=True, threads=None, log=print):
     Returns the health summary. On a watchdog stop or Ctrl-C the file is closed with
     ``run_status`` saying why and the exception propagates.
     """
+    from .checks import output_file
+
     if not isinstance(scene, Scene):
         scene = Scene.from_toml(scene)
+    output_file(output, inputs=[scene.source])       # before the compile, not after it
     sim = scene.build(threads=threads)
     log(describe(sim))
     duration = scene.duration()
@@ -54,11 +57,12 @@ def run(scene, output, *, progress=True, threads=None, log=print):
     except SimulationError as exc:
         status = f"failed: {exc}"
         raise
-    except KeyboardInterrupt:
-        status = f"interrupted at step {sim.step}"
+    except KeyboardInterrupt as exc:
+        status = f"{getattr(exc, 'verb', 'interrupted')} at step {sim.step}"
         raise
     except Exception as exc:
         status = f"failed: {type(exc).__name__}: {exc}"
+        exc.during_run = True            # an error of the run, not of its input (exit status 3)
         raise
     finally:
         writer.close(status)

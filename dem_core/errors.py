@@ -22,7 +22,29 @@ class SimulationError(GrainlabError, RuntimeError):
         self.particles = tuple(particles)
 
 
+class DatasetError(GrainlabError, ValueError):
+    """A file given as a grainlab dataset is missing, not NetCDF, damaged, or not grainlab's;
+    the message names the file and what is wrong with it."""
+
+
+class OutputError(GrainlabError, OSError):
+    """A dataset or report could not be written (disk full, permissions, a path that cannot be
+    a file); the message names the file and the cause, and what was written before is kept."""
+
+
+class UsageError(GrainlabError, ValueError):
+    """A command-line value is out of range (a frame, a count, a resolution); the message
+    names the option, the value and what is allowed."""
+
+
 class GrainlabWarning(UserWarning):
     """A run goes on but one of its numbers cannot be trusted as it stands (too few steps per
     contact, energy created); the message says what and what to change. ``Simulation.warnings``
     keeps every one a run gave, and datasets store them."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, ``timeout``, a batch scheduler's stop) turned into an interrupt, so a
+    run stops as it does on Ctrl-C: the dataset is closed with ``run_status`` saying so."""
+
+    verb = "terminated (SIGTERM)"

@@ -15,12 +15,13 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import shutil
 import subprocess
 
 import netCDF4
 import numpy as np
 
-from . import __version__
+from . import __version__, parts
 from .ledger import KIND, LONG_NAME, PARTICLE_DISSIPATION, TERMS
 
 F8, I4, I1 = "f8", "i4", "i1"
@@ -114,36 +115,43 @@ def portable_path(path) -> str:
 
 
 class RunWriter:
-    """Appends samples and frames of a ``Simulation`` to a NetCDF4 file.
+    """Writes a ``Simulation``'s samples and frames to ``path`` (NetCDF4), crash-safe.
 
+    While the run goes, the data lives in ``path + ".parts"`` (``dem_core.parts``): every
+    sample is appended to a binary time log at once and every frame is a file of its own,
+    renamed into place, so a kill at any instant leaves every completed sample and frame
+    readable; ``close`` consolidates them into ``path``. An existing ``path`` is replaced.
     ``extra_time`` declares extra time series: name -> (dims after time, units, long_name).
-    ``phase_names`` lists the phases a run may go through, in order.
+    ``phase_names`` lists the phases a run may go through, in order. ``buffer`` is unused (kept
+    for callers of the former buffered writer).
     """
 
     def __init__(self, path, sim, *, scene_toml: str = "", attrs: dict | None = None,
                  extra_time: dict | None = None, phase_names=("run",), title="grainlab DEM run",
                  contacts=True, buffer=256):
+        import socket
+
         import numba
 
         self.path = os.fspath(path)
+        self.parts = parts.folder(self.path)
+        if os.path.isdir(self.path):
+            raise parts.OutputError(f"{self.path} is a directory: name a file for the dataset")
         d = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(d, exist_ok=True)
-        self.nc = netCDF4.Dataset(self.path, "w", format="NETCDF4")
+        try:
+            os.makedirs(d, exist_ok=True)
+            if os.path.lexists(self.path):
+                os.remove(self.path)
+            shutil.rmtree(self.parts, ignore_errors=True)
+            os.makedirs(self.parts)
+        except OSError as exc:
+            raise parts.OutputError(f"cannot create {self.path}: {parts.cause(exc, self.path)}") from exc
         self.sim = sim
         self.contacts = contacts
         self.phase_names = list(phase_names)
         self.extra_time = dict(extra_time or {})
-        nc = self.nc
         n = sim.P.position.shape[0]
-        nw = len(sim.walls)
-        nc.createDimension("time", None)
-        nc.createDimension("frame", None)
-        nc.createDimension("contact", None)
-        nc.createDimension("particle", n)
-        nc.createDimension("wall", nw)
-        nc.createDimension("xyz", 3)
-        nc.createDimension("two", 2)
-        g = {
+        self.attrs = {
             "Conventions": "CF-1.10",
             "title": title,
             "source": f"grainlab {__version__}",
@@ -177,63 +185,72 @@ class RunWriter:
             "run_status": "running",
             "featureType": "trajectory",
         }
-        g.update(attrs or {})
-        for k, v in g.items():
-            nc.setncattr(k, v)
-        self.vars = {}
-        for name, (dims, units, long_name, dtype) in SCHEMA.items():
-            if not self.contacts and dims and dims[0] == "contact":
-                continue
-            self._create(name, dims, units, long_name, dtype)
-        for t in TERMS:
-            self.vars[f"energy_{t}"].setncattr("energy_kind", KIND[t])
-        self.vars["contact_count"].setncattr("sample_dimension", "contact")
-        self.vars["phase"].setncattr("flag_values", np.arange(len(self.phase_names), dtype=np.int32))
-        self.vars["phase"].setncattr("flag_meanings", " ".join(self.phase_names))
-        for name, (dims, units, long_name) in self.extra_time.items():
-            self._create(name, ("time",) + tuple(dims), units, long_name, F8)
-        # wall names as a fixed-length character array (CF strings): variable-length strings
-        # trip an HDF5 bug when a file is opened twice in one process (netcdf4-python #1444)
-        width = max([len(w.name) for w in sim.walls] + [1])
-        nc.createDimension("name_strlen", width)
-        v = nc.createVariable("wall_name", "S1", ("wall", "name_strlen"))
-        v.setncattr("long_name", "wall name")
-        v.setncattr("units", "1")
-        v._Encoding = "utf-8"
-        if sim.walls:
-            v[:] = netCDF4.stringtochar(np.array([w.name for w in sim.walls], dtype=f"S{width}"))
-        self.vars["wall_name"] = v
-        st = sim.state_by_id()
-        self.vars["radius"][:] = st["radius"]
-        self.vars["mass"][:] = st["mass"]
-        self.vars["material"][:] = st["material"]
-        self.vars["wall_normal"][:] = sim.W.normal
-        self.vars["wall_axis1"][:] = sim.W.axis1
-        self.vars["wall_axis2"][:] = sim.W.axis2
-        self.vars["wall_half_extents"][:] = sim.W.half
+        self.attrs.update(attrs or {})
+        parts.write_json(os.path.join(self.parts, parts.PID),
+                         {"pid": os.getpid(), "host": socket.gethostname()})
+        parts.atomic(os.path.join(self.parts, parts.META), self._write_meta)
+        self._write_attrs()
+        fields = []
+        for name, (dims, _u, _l, dtype) in list(SCHEMA.items()) + [
+                (k, (("time",) + tuple(v[0]), v[1], v[2], F8)) for k, v in self.extra_time.items()]:
+            if dims and dims[0] == "time":
+                fields.append((name, dtype, [self._dim_size(dd) for dd in dims[1:]]))
+        self.log = parts.TimeLog(self.parts, fields)
         self.n_time = 0
         self.n_frame = 0
         self.n_contact = 0
-        self.buffer = int(buffer)
-        self._rows = []
         self.closed = False
 
-    def _create(self, name, dims, units, long_name, dtype):
-        compress = bool(dims) and dims[0] in ("frame", "contact")
-        kw = dict(zlib=True, complevel=4, shuffle=True) if compress else {}
-        if dims and dims[0] in ("time", "frame", "contact"):
-            chunk0 = {"time": 512, "frame": 1, "contact": 65536}[dims[0]]
-            sizes = [chunk0] + [len(self.nc.dimensions[d]) or 1 for d in dims[1:]]
-            kw["chunksizes"] = sizes
-        v = self.nc.createVariable(name, dtype, dims, **kw)
-        v.setncattr("units", units)
-        v.setncattr("long_name", long_name)
-        self.vars[name] = v
-        return v
+    def _dim_size(self, dim):
+        return {"xyz": 3, "two": 2, "wall": len(self.sim.walls),
+                "particle": self.sim.P.position.shape[0]}[dim]
+
+    def _write_meta(self, tmp):
+        """The dataset's skeleton: dimensions, every variable (no rows), static data, attributes."""
+        sim = self.sim
+        with netCDF4.Dataset(tmp, "w", format="NETCDF4") as nc:
+            nc.createDimension("time", None)
+            nc.createDimension("frame", None)
+            nc.createDimension("contact", None)
+            for dim in ("particle", "wall", "xyz", "two"):
+                nc.createDimension(dim, self._dim_size(dim))
+            for k, v in self.attrs.items():
+                nc.setncattr(k, v)
+            for name, (dims, units, long_name, dtype) in SCHEMA.items():
+                if not self.contacts and dims and dims[0] == "contact":
+                    continue
+                _create(nc, name, dims, units, long_name, dtype)
+            for t in TERMS:
+                nc.variables[f"energy_{t}"].setncattr("energy_kind", KIND[t])
+            nc.variables["contact_count"].setncattr("sample_dimension", "contact")
+            _phase_flags(nc, self.phase_names)
+            for name, (dims, units, long_name) in self.extra_time.items():
+                _create(nc, name, ("time",) + tuple(dims), units, long_name, F8)
+            # wall names as a fixed-length character array (CF strings): variable-length strings
+            # trip an HDF5 bug when a file is opened twice in one process (netcdf4-python #1444)
+            width = max([len(w.name) for w in sim.walls] + [1])
+            nc.createDimension("name_strlen", width)
+            v = nc.createVariable("wall_name", "S1", ("wall", "name_strlen"))
+            v.setncattr("long_name", "wall name")
+            v.setncattr("units", "1")
+            v._Encoding = "utf-8"
+            if sim.walls:
+                v[:] = netCDF4.stringtochar(np.array([w.name for w in sim.walls], dtype=f"S{width}"))
+            st = sim.state_by_id()
+            nc.variables["radius"][:] = st["radius"]
+            nc.variables["mass"][:] = st["mass"]
+            nc.variables["material"][:] = st["material"]
+            nc.variables["wall_normal"][:] = sim.W.normal
+            nc.variables["wall_axis1"][:] = sim.W.axis1
+            nc.variables["wall_axis2"][:] = sim.W.axis2
+            nc.variables["wall_half_extents"][:] = sim.W.half
+
+    def _write_attrs(self):
+        parts.write_json(os.path.join(self.parts, parts.ATTRS), self.attrs)
 
     # ---------------------------------------------------------------- samples
     def sample(self, phase: str = "run", extra: dict | None = None) -> dict:
-        """Buffer one time sample of the simulation's current (sample) step; returns it."""
+        """Write one time sample of the simulation's current (sample) step; returns it."""
         sim = self.sim
         e = sim.energies()
         residual, rel = sim.closure(e)
@@ -257,29 +274,33 @@ class RunWriter:
             row[f"energy_{t}"] = e[t]
         for name in self.extra_time:
             row[name] = (extra or {}).get(name, np.nan)
-        self._rows.append(row)
-        if len(self._rows) >= self.buffer:
-            self.flush()
+        self.log.append(row)
+        self.n_time += 1
         return row
 
     def _phase(self, phase):
         if phase not in self.phase_names:
             self.phase_names.append(phase)
-            self.nc.setncattr("phase_names", json.dumps(self.phase_names))
-            self.vars["phase"].setncattr("flag_values", np.arange(len(self.phase_names), dtype=np.int32))
-            self.vars["phase"].setncattr("flag_meanings", " ".join(self.phase_names))
+            self.attrs["phase_names"] = json.dumps(self.phase_names)
+            self._write_attrs()
         return self.phase_names.index(phase)
 
     def flush(self):
-        if not self._rows:
-            return
-        k0, k1 = self.n_time, self.n_time + len(self._rows)
-        for name in self._rows[0]:
-            vals = np.asarray([r[name] for r in self._rows])
-            self.vars[name][k0:k1] = vals
-        self.n_time = k1
-        self._rows = []
-        self.nc.sync()
+        """Samples are written as they come; nothing is held back."""
+
+    def time_series(self):
+        """The samples written so far as an ``xarray.Dataset`` (time series only, in memory),
+        with the global attributes: what ``shear_box.analyse`` needs before the file is closed."""
+        import xarray as xr
+
+        rec = parts.read_time_log(self.parts)
+        out = {}
+        for name in rec.dtype.names:
+            dims = SCHEMA[name][0] if name in SCHEMA else ("time",) + tuple(self.extra_time[name][0])
+            out[name] = (dims, rec[name])
+        ds = xr.Dataset(out)
+        ds.attrs.update({k: v for k, v in self.attrs.items()})
+        return ds
 
     # ---------------------------------------------------------------- frames
     def frame(self, phase: str = "run"):
@@ -287,22 +308,20 @@ class RunWriter:
         sim = self.sim
         st = sim.state_by_id()
         k = self.n_frame
-        v = self.vars
-        v["frame_time"][k] = sim.time
-        v["frame_step"][k] = sim.step
-        v["frame_phase"][k] = self._phase(phase)
-        v["position"][k] = st["position"]
-        v["velocity"][k] = st["velocity"]
-        v["spin"][k] = st["spin"]
         inertia = 0.4 * st["mass"] * st["radius"] ** 2
-        v["particle_kinetic_energy"][k] = (0.5 * st["mass"] * (st["velocity"] ** 2).sum(axis=1)
-                                           + 0.5 * inertia * (st["spin"] ** 2).sum(axis=1))
+        data = {
+            "frame_time": sim.time, "frame_step": sim.step, "frame_phase": self._phase(phase),
+            "position": st["position"], "velocity": st["velocity"], "spin": st["spin"],
+            "particle_kinetic_energy": (0.5 * st["mass"] * (st["velocity"] ** 2).sum(axis=1)
+                                        + 0.5 * inertia * (st["spin"] ** 2).sum(axis=1)),
+            "frame_wall_position": sim.W.center.copy(),
+        }
         for col, term in enumerate(PARTICLE_DISSIPATION):
-            v[f"particle_{term}"][k] = st["dissipation"][:, col]
-        v["frame_wall_position"][k] = sim.W.center
+            data[f"particle_{term}"] = st["dissipation"][:, col]
         n = st["position"].shape[0]
         elastic = np.zeros(n)
         count = 0
+        contacts = {}
         if sim._record_valid:
             c = sim.contacts()
             e_c = c["elastic_normal"] + c["elastic_tangential"]
@@ -311,44 +330,128 @@ class RunWriter:
             np.add.at(elastic, c["j"][~wall], 0.5 * e_c[~wall])
             count = c["i"].size
             if self.contacts and count:
-                a, b = self.n_contact, self.n_contact + count
-                v["contact_i"][a:b] = c["i"]
-                v["contact_j"][a:b] = c["j"]
-                v["contact_overlap"][a:b] = c["overlap"]
-                v["contact_force_normal"][a:b] = c["force_normal"]
-                v["contact_force_tangential"][a:b] = c["force_tangential"]
-                v["contact_point"][a:b] = c["contact_point"]
-                v["contact_sliding"][a:b] = c["sliding"].astype(np.int8)
-                v["contact_elastic_energy"][a:b] = e_c
-                self.n_contact = b
-        v["particle_elastic_energy"][k] = elastic
-        v["contact_count"][k] = count if self.contacts else 0
+                contacts = {"contact_i": c["i"], "contact_j": c["j"], "contact_overlap": c["overlap"],
+                            "contact_force_normal": c["force_normal"],
+                            "contact_force_tangential": c["force_tangential"],
+                            "contact_point": c["contact_point"],
+                            "contact_sliding": c["sliding"].astype(np.int8), "contact_elastic_energy": e_c}
+        data["particle_elastic_energy"] = elastic
+        count = count if self.contacts else 0
+        data["contact_count"] = count
+
+        def write(tmp):
+            with netCDF4.Dataset(tmp, "w", format="NETCDF4") as nc:
+                nc.createDimension("frame", 1)
+                nc.createDimension("contact", count)
+                for dim in ("particle", "wall", "xyz"):
+                    nc.createDimension(dim, self._dim_size(dim))
+                for name, value in list(data.items()) + list(contacts.items()):
+                    dims, units, long_name, dtype = SCHEMA[name]
+                    v = nc.createVariable(name, dtype, dims, zlib=np.ndim(value) > 0, complevel=1)
+                    v[:] = np.reshape(value, (1,) + np.shape(value)) if dims[0] == "frame" else value
+
+        parts.atomic(os.path.join(self.parts, parts.frame_name(k)), write, sync=True)
         self.n_frame += 1
-        self.flush()
+        self.n_contact += count
+
+    def write_checkpoint(self, ck: dict, **attrs) -> None:
+        """Store a checkpoint (``solver.checkpoint``): the group ``checkpoint`` of the dataset."""
+        parts.atomic(os.path.join(self.parts, parts.CHECKPOINT),
+                     lambda tmp: write_checkpoint(tmp, ck, **attrs), sync=True)
 
     def set_attrs(self, **attrs):
         for k, val in attrs.items():
-            self.nc.setncattr(k, val if not isinstance(val, (dict, list)) else json.dumps(val))
+            self.attrs[k] = val if not isinstance(val, (dict, list)) else json.dumps(val)
+        self._write_attrs()
 
     def close(self, status: str = "complete"):
+        """Record how the run ended and consolidate the parts into the dataset."""
         if self.closed:
             return
+        self.closed = True
+        self.log.close()
+        self.attrs.update(run_status=status, dt=self.sim.dt, courant=self.sim.courant,
+                          wall_seconds=self.sim.wall_seconds, compile_seconds=self.sim.compile_seconds,
+                          rebuilds=self.sim.rebuilds, warnings=json.dumps(self.sim.warnings))
+        self._write_attrs()
         try:
-            self.flush()
-            self.nc.setncattr("run_status", status)
-            self.nc.setncattr("dt", self.sim.dt)
-            self.nc.setncattr("courant", self.sim.courant)
-            self.nc.setncattr("wall_seconds", self.sim.wall_seconds)
-            self.nc.setncattr("compile_seconds", self.sim.compile_seconds)
-            self.nc.setncattr("rebuilds", self.sim.rebuilds)
-            self.nc.setncattr("warnings", json.dumps(self.sim.warnings))
-        finally:
-            self.nc.close()
-            self.closed = True
+            os.remove(os.path.join(self.parts, parts.PID))      # no longer being written
+        except OSError:
+            pass
+        try:
+            parts.consolidate(self.parts, self.path)
+        except parts.OutputError as exc:
+            ended = "" if status == "complete" else f"the run ended ({status}), and "
+            err = parts.OutputError(f"{ended}{exc}; everything the run wrote is kept in {self.parts} "
+                                    f"(dem_core.open_run({self.path!r}) reads it)")
+            err.during_run = True
+            raise err from exc
+
+
+def _create(nc, name, dims, units, long_name, dtype):
+    compress = bool(dims) and dims[0] in ("frame", "contact")
+    kw = dict(zlib=True, complevel=4, shuffle=True) if compress else {}
+    if dims and dims[0] in ("time", "frame", "contact"):
+        chunk0 = {"time": 512, "frame": 1, "contact": 65536}[dims[0]]
+        kw["chunksizes"] = [chunk0] + [len(nc.dimensions[d]) or 1 for d in dims[1:]]
+    v = nc.createVariable(name, dtype, dims, **kw)
+    v.setncattr("units", units)
+    v.setncattr("long_name", long_name)
+    return v
+
+
+def _phase_flags(nc, names):
+    nc.variables["phase"].setncattr("flag_values", np.arange(len(names), dtype=np.int32))
+    nc.variables["phase"].setncattr("flag_meanings", " ".join(names))
+
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def dataset_file(path) -> str:
+    """The readable file of a grainlab dataset ``path``, checked: a run killed mid-write (only
+    its parts left) is recovered first (``parts.recover``). Raises ``DatasetError`` naming
+    the file and the fault: missing, a folder, not NetCDF, truncated or damaged, or not
+    written by grainlab."""
+    from .errors import DatasetError, OutputError
+
+    path = os.fspath(path)
+    if not os.path.exists(path) and os.path.isdir(parts.folder(path)):
+        try:
+            path = parts.recover(path)
+        except OutputError as exc:
+            raise DatasetError(f"{path}: its run left a parts folder that cannot be recovered: {exc}") from None
+    if not os.path.exists(path):
+        raise DatasetError(f"{path}: no such dataset")
+    if os.path.isdir(path):
+        raise DatasetError(f"{path}: a folder, not a dataset (name a .nc file written by grainlab run)")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot be read ({exc.strerror})") from None
+    if not (head == HDF5_SIGNATURE or head[:3] == b"CDF"):
+        what = "an empty file" if not head else f"it starts with {head[:8]!r}"
+        raise DatasetError(f"{path}: not a NetCDF file ({what})")
+    try:
+        with netCDF4.Dataset(path, "r") as nc:
+            source = nc.getncattr("source") if "source" in nc.ncattrs() else ""
+            if not str(source).startswith("grainlab"):
+                raise DatasetError(f"{path}: a NetCDF file, but not a grainlab dataset (its 'source' "
+                                   f"attribute is {source!r}, not 'grainlab ...')")
+            for var in ("time", "radius"):
+                if var not in nc.variables:
+                    raise DatasetError(f"{path}: a grainlab file without the variable {var!r}: not a run dataset")
+    except DatasetError:
+        raise
+    except (OSError, RuntimeError, KeyError, IndexError) as exc:
+        raise DatasetError(f"{path}: truncated or damaged, NetCDF cannot read it ({exc})") from None
+    return path
 
 
 def open_run(path, chunks=None):
-    """Open a grainlab dataset as an ``xarray.Dataset`` (lazily, with dask, if ``chunks``)."""
+    """Open a grainlab dataset as an ``xarray.Dataset`` (lazily, with dask, if ``chunks``),
+    after the checks of ``dataset_file`` (a killed run's parts are recovered)."""
     import xarray as xr
 
     if isinstance(path, xr.Dataset):
@@ -356,7 +459,7 @@ def open_run(path, chunks=None):
     kw = {}
     if chunks is not None:
         kw["chunks"] = chunks
-    return xr.open_dataset(os.fspath(path), **kw)
+    return xr.open_dataset(dataset_file(path), **kw)
 
 
 def frame_contacts(ds, k: int):
@@ -375,7 +478,7 @@ def write_checkpoint(nc, ck: dict, **attrs):
     """Store a checkpoint (``solver.checkpoint``) in the group ``checkpoint`` of an open
     netCDF4 dataset (or a path, opened for appending)."""
     own = isinstance(nc, (str, os.PathLike))
-    ds = netCDF4.Dataset(os.fspath(nc), "a") if own else nc
+    ds = netCDF4.Dataset(os.fspath(nc), "a" if os.path.exists(nc) else "w") if own else nc
     try:
         g = ds.createGroup("checkpoint")
         for name, value in ck.items():
@@ -401,7 +504,13 @@ def read_checkpoint(path) -> dict:
     """The checkpoint stored in a dataset (raises ``SceneError`` if it has none)."""
     from .errors import SceneError
 
-    with netCDF4.Dataset(os.fspath(path), "r") as ds:
+    path = os.fspath(path)
+    ck = os.path.join(parts.folder(path), parts.CHECKPOINT)
+    if not os.path.exists(path) and os.path.isfile(ck):
+        path = ck                     # a run still going (or killed) after its checkpoint
+    else:
+        path = dataset_file(path)
+    with netCDF4.Dataset(path, "r") as ds:
         if "checkpoint" not in ds.groups:
             raise SceneError(f"{path}: the dataset holds no checkpoint (was the run completed past consolidation?)")
         g = ds.groups["checkpoint"]

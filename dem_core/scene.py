@@ -44,7 +44,8 @@ SCHEMA = {
     "interactions": {"pair": list, "friction": NUM, "rolling_friction": NUM, "restitution": NUM,
                      "normal_damping": NUM, "tangential_damping": NUM},
     "particles": {"material": str, "radius": (int, float, list), "position": list,
-                  "velocity": list, "spin": list, "file": str, "generate": dict},
+                  "velocity": list, "spin": list, "file": str, "generate": dict,
+                  "max_initial_overlap": NUM},
     "generate": {"kind": str, "count": int, "radius": NUM, "radius_max": NUM,
                  "lower": VEC3, "upper": VEC3, "seed": int, "velocity": VEC3},
     "box": {"lower": VEC3, "upper": VEC3, "material": str, "open_top": bool},
@@ -135,6 +136,17 @@ def validate(data: dict) -> dict:
     gen = data.get("particles", {}).get("generate")
     if gen is not None:
         _check_keys("particles.generate", gen, SCHEMA["generate"])
+    out = data.get("output", {})
+    for key, low in (("samples", 1), ("frames", 0)):
+        if key in out and out[key] < low:
+            raise SceneError(f"output.{key} = {out[key]!r}: must be >= {low}")
+    if "sample_interval" in out and not out["sample_interval"] > 0:
+        raise SceneError(f"output.sample_interval = {out['sample_interval']!r}: must be a positive time [s]")
+    for table, key in (("simulation", "threads"), ("simulation", "duration"), ("simulation", "dt"),
+                       ("simulation", "skin"), ("particles", "max_initial_overlap")):
+        value = data.get(table, {}).get(key)
+        if value is not None and not value > 0:
+            raise SceneError(f"{table}.{key} = {value!r}: must be positive")
     for key, defaults in DEFAULTS.items():
         table = data.setdefault(key, {})
         for k, v in defaults.items():
@@ -174,6 +186,9 @@ def apply_overrides(data: dict, overrides) -> dict:
             raise SceneError(f"--set {item!r}: expected key=value")
         key, raw = item.split("=", 1)
         key = key.strip()
+        if not key or any(not part for part in key.split(".")):
+            raise SceneError(f"--set {item!r}: expected key=value with a dotted key before '=' "
+                             "(for example simulation.courant=0.1)")
         try:
             value = tomllib.loads(f"v = {raw.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -189,6 +204,9 @@ def apply_overrides(data: dict, overrides) -> dict:
                         raise SceneError(f"--set {key}: the scene has no {part}")
                     node[part] = {}
                 node = node[part]
+            if not isinstance(node, (dict, list)):
+                raise SceneError(f"--set {key}: {'.'.join(parts[:depth + 1])} is a value ({node!r}), "
+                                 "not a table: it has no keys to set")
         last = parts[-1]
         if isinstance(node, list):
             raise SceneError(f"--set {key}: name an item of '{parts[-2]}' and then a key")
@@ -217,10 +235,19 @@ class Scene:
 
     @classmethod
     def from_toml(cls, path_or_text, overrides=()):
+        if os.path.isdir(str(path_or_text)):
+            raise SceneError(f"{path_or_text}: a folder, not a scene file (a .toml file or a preset name)")
         if os.path.exists(str(path_or_text)):
-            with open(path_or_text, "rb") as fh:
-                raw = fh.read()
-            text, source = raw.decode(), os.fspath(path_or_text)
+            try:
+                with open(path_or_text, "rb") as fh:
+                    raw = fh.read()
+            except OSError as exc:
+                raise SceneError(f"{path_or_text}: cannot be read ({exc.strerror})") from None
+            try:
+                text, source = raw.decode("utf-8"), os.fspath(path_or_text)
+            except UnicodeDecodeError as exc:
+                raise SceneError(f"{path_or_text}: not a text (UTF-8) scene file: byte {exc.start} is "
+                                 f"{raw[exc.start:exc.start + 1]!r}") from None
         elif str(path_or_text).endswith(".toml"):
             raise SceneError(f"scene file {path_or_text!r} does not exist")
         else:
@@ -255,6 +282,10 @@ class Scene:
             for req in ("density", "poisson_ratio"):
                 if req not in m:
                     raise SceneError(f"{where}.{req}: required")
+            for key in ("young_modulus", "shear_modulus", "density"):
+                if key in m and not m[key] > 0:
+                    raise SceneError(f"{where}.{key} = {m[key]!r}: must be a positive number "
+                                     f"[{'kg/m^3' if key == 'density' else 'Pa'}]")
             if "shear_modulus" in m:
                 mat = Material.from_shear_modulus(m["name"], float(m["density"]), float(m["shear_modulus"]),
                                                   float(m["poisson_ratio"]))
@@ -299,7 +330,7 @@ class Scene:
             kw = dict(w)
             for key in ("center", "normal", "axis", "velocity", "half_extents"):
                 if key in kw:
-                    kw[key] = tuple(float(x) for x in kw[key])
+                    kw[key] = _numbers(f"walls[{w['name']}].{key}", kw[key], 2 if key == "half_extents" else 3)
             out.append(Wall(**kw))
         return out
 
@@ -323,6 +354,9 @@ class Scene:
                     raise SceneError(f"particles.generate.{req}: required")
             if g["count"] < 1:
                 raise SceneError(f"particles.generate.count = {g['count']}: must be >= 1")
+            from .checks import check_memory
+
+            check_memory(int(g["count"]), "particles.generate.count")
             rng = np.random.default_rng(g.get("seed", self.data["simulation"]["seed"]))
             r = float(g["radius"])
             if r <= 0:
@@ -343,20 +377,23 @@ class Scene:
                 path = os.path.join(getattr(self, "base_dir", os.getcwd()), path)
             pos, rad, velocity, spin = read_state_csv(path, p.get("radius"))
             return pos, rad, material, velocity, spin
-        pos = np.array(p["position"], dtype=float)
-        if pos.ndim != 2 or pos.shape[1] != 3:
-            raise SceneError(f"particles.position: expected a list of [x, y, z], got shape {pos.shape}")
+        pos = _rows("particles.position", p["position"])
         if "radius" not in p:
             raise SceneError("particles.radius: required with particles.position")
-        rad = np.broadcast_to(np.array(p["radius"], float), (pos.shape[0],)).copy()
-        if "velocity" in p:
-            velocity = np.array(p["velocity"], float).reshape(-1, 3)
-            if velocity.shape[0] not in (1, pos.shape[0]):
-                raise SceneError(f"particles.velocity: {velocity.shape[0]} rows for {pos.shape[0]} particles")
-        if "spin" in p:
-            spin = np.array(p["spin"], float).reshape(-1, 3)
-            if spin.shape[0] not in (1, pos.shape[0]):
-                raise SceneError(f"particles.spin: {spin.shape[0]} rows for {pos.shape[0]} particles")
+        r = p["radius"]
+        rad = (np.array(_numbers("particles.radius", r, len(r)), float) if isinstance(r, list)
+               else np.full(pos.shape[0], float(r)))
+        if rad.shape[0] != pos.shape[0]:
+            raise SceneError(f"particles.radius: {rad.shape[0]} values for {pos.shape[0]} particles")
+        for key in ("velocity", "spin"):
+            if key in p:
+                arr = _rows(f"particles.{key}", p[key])
+                if arr.shape[0] not in (1, pos.shape[0]):
+                    raise SceneError(f"particles.{key}: {arr.shape[0]} rows for {pos.shape[0]} particles")
+                if key == "velocity":
+                    velocity = arr
+                else:
+                    spin = arr
         return pos, rad, material, velocity, spin
 
     # --------------------------------------------------------------- build
@@ -382,7 +419,8 @@ class Scene:
                           max_energy_growth=wd.get("max_energy_growth"),
                           energy_warning=wd.get("energy_warning"),
                           min_steps_per_contact=sim_t.get("min_steps_per_contact"),
-                          max_courant=sim_t.get("max_courant"))
+                          max_courant=sim_t.get("max_courant"),
+                          max_initial_overlap=self.data["particles"].get("max_initial_overlap"))
 
     def duration(self):
         d = self.data["simulation"].get("duration")
@@ -394,6 +432,26 @@ class Scene:
         if not self.overrides:
             return self.text
         return self.text + "\n# --set overrides\n" + "\n".join(f"# {o}" for o in self.overrides) + "\n"
+
+
+def _numbers(where, value, count):
+    """A tuple of ``count`` finite numbers from a TOML value, or a SceneError naming ``where``."""
+    ok = (isinstance(value, (list, tuple)) and len(value) == count
+          and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value))
+    if not ok:
+        raise SceneError(f"{where} = {value!r}: expected {count} finite number{'s' if count > 1 else ''}")
+    return tuple(float(x) for x in value)
+
+
+def _rows(where, value):
+    """An (N, 3) array from a list of [x, y, z] rows (or one row), or a SceneError."""
+    if isinstance(value, list) and value and not isinstance(value[0], list):
+        value = [value]
+    if not isinstance(value, list) or not value:
+        raise SceneError(f"{where}: expected a list of [x, y, z] rows")
+    for k, row in enumerate(value):
+        _numbers(f"{where}[{k}]", row, 3)
+    return np.array(value, dtype=float)
 
 
 def read_state_csv(path, radius=None):

@@ -260,6 +260,17 @@ def _wall_loads(W, acc_wall, dt):
         W.work[w] += work
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity, which a batch scheduler or
+    ``taskset`` may have narrowed), not the machine's count."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def _positive(field, value, default, allow_inf=False):
     """A positive number from a scene or API value (``default`` when None; infinity, which
     switches a limit off, only where ``allow_inf``)."""
@@ -299,7 +310,7 @@ class Simulation:
                  skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
                  max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
                  coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
-                 energy_warning=None):
+                 energy_warning=None, max_initial_overlap=None):
         from .contact.params import build_table
         from .integrate import check_courant, rayleigh_times
 
@@ -314,6 +325,10 @@ class Simulation:
         bad = np.flatnonzero(~(np.isfinite(radius) & (radius > 0)))
         if bad.size:
             raise SceneError(f"particles.radius of particle {bad[0]} = {radius[bad[0]]!r}: must be positive [m]")
+        from . import checks
+
+        checks.check_particles(position, radius, _positive("particles.max_initial_overlap",
+                                                           max_initial_overlap, checks.MAX_INITIAL_OVERLAP))
         self.materials = list(materials)
         names = [m.name for m in self.materials]
         if len(set(names)) != len(names):
@@ -337,6 +352,8 @@ class Simulation:
             raise SceneError(f"walls: duplicate names in {wall_names}")
         for w in self.walls:
             w.validate()
+        checks.check_walls(self.walls, float(radius.max()))
+        for w in self.walls:
             if w.material not in index:
                 raise SceneError(f"walls.{w.name}.material = {w.material!r}: unknown material; known: {names}")
             self.materials[index[w.material]].validate("materials", for_particles=False)
@@ -383,10 +400,14 @@ class Simulation:
         t_damping = bool(np.any((pp[..., P_MU] > 0) & (pp[..., P_DT] > 0))
                          or np.any((pw[..., P_MU] > 0) & (pw[..., P_DT] > 0)))
         rolling = bool(np.any(pp[..., P_MUR] > 0) or np.any(pw[..., P_MUR] > 0))
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+            raise SceneError(f"simulation.threads = {threads!r}: must be a whole number >= 1")
         threads = int(threads)
-        if threads < 1:
-            raise SceneError(f"simulation.threads = {threads}: must be >= 1")
-        threads = min(threads, numba.config.NUMBA_NUM_THREADS)
+        cores = min(available_cores(), numba.config.NUMBA_NUM_THREADS)
+        self._capped_threads = None
+        if threads > cores:
+            self._capped_threads = (threads, cores)
+            threads = cores
         numba.set_num_threads(threads)
         self.threads = threads
         self.spec = ContactSpec(tangential=pp_t, wall_tangential=wall_tangential, damping=damping,
@@ -408,6 +429,10 @@ class Simulation:
         self.auto_courant = dt is None and courant == "auto"
         self.warnings = []
         self._warned = {}
+        if self._capped_threads:
+            asked, cores = self._capped_threads
+            self.warn("threads", f"simulation.threads = {asked}: this process may use {cores} core(s); "
+                      f"running on {cores} thread(s)")
         if self.auto_courant:
             self.dt = self.max_courant * self.rayleigh_time      # set from the speeds below
             self.courant = self.max_courant

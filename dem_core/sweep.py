@@ -278,6 +278,10 @@ class Plan:
     def case(self, name):
         return next(c for c in self.cases if c.name == name)
 
+    def validate(self) -> list:
+        """(case name, message) of every case whose scene is invalid."""
+        return [(c.name, c.error.removeprefix("SceneError: ")) for c in self.cases if c.error]
+
     def describe(self) -> str:
         lines = [f"sweep of {self.scene}: {len(self.cases)} case(s), {self.mode} of "
                  + ", ".join(f"{k} = {v}" for k, v in zip(self.keys, self.values))]
@@ -341,6 +345,8 @@ def plan_sweep(scene, vary, *, zip=False, overrides=(), force_prepare=False, pre
             if sc.kind != "shear_box":
                 raise SceneError(f"{path}: a sweep runs shear-box scenes (scene.kind = 'shear_box'), "
                                  f"this one is {sc.kind!r}")
+            sc.materials()
+            sc.interactions()           # the values, checked now rather than when the case runs
             c.preparation_key = preparation_key(sc)
             c.scene_data = sc.data
         except SceneError as exc:

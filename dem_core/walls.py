@@ -59,6 +59,15 @@ class Wall:
 
     def validate(self) -> None:
         where = f"walls.{self.name}"
+        for key in ("center", "normal", "axis", "velocity", "half_extents"):
+            value = getattr(self, key)
+            size = 2 if key == "half_extents" else 3
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                arr = None
+            if arr is None or arr.shape != (size,):
+                raise SceneError(f"{where}.{key} = {value!r}: expected {size} finite numbers")
         self.axes()
         c = np.asarray(self.center, dtype=np.float64)
         if c.shape != (3,) or not np.all(np.isfinite(c)):

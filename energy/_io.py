@@ -66,8 +66,10 @@ def open_dataset(data, chunks=None):
     if isinstance(data, xr.Dataset):
         return data
     if isinstance(data, (str, os.PathLike)):
+        from dem_core.output import dataset_file   # numba-free: checks, and recovers a killed run
+
         want = None if chunks is None else (dict(LAZY_CHUNKS) if chunks == "lazy" else chunks)
-        key = os.path.realpath(os.fspath(data))
+        key = os.path.realpath(dataset_file(os.fspath(data)))
         ds = _OPEN.get(key)
         if ds is not None:
             # one handle per file: HDF5 can crash when a NetCDF4 file with a variable-length
@@ -194,6 +196,15 @@ def frame_contacts(ds, k: int):
 
 def has_contacts(ds) -> bool:
     return "contact_i" in ds and "contact_count" in ds
+
+
+def reached(ds, phase: str) -> bool:
+    """Whether the run wrote any time sample in ``phase`` (a run may declare phases it never
+    reached, as a shear box stopped in consolidation does)."""
+    names = phase_names(ds)
+    if phase not in names or "phase" not in ds:
+        return False
+    return bool(np.any(np.asarray(ds["phase"].values) == names.index(phase)))
 
 
 def is_shear(ds) -> bool:

@@ -24,11 +24,27 @@ def _command_line(args) -> str:
     return " ".join(shlex.quote(p) for p in parts)
 
 
-def _missing(paths):
-    bad = [p for p in paths if not os.path.isfile(p)]
-    for p in bad:
-        print(f"grainlab: no such dataset: {p}", file=sys.stderr)
-    return bad
+def _datasets(paths):
+    """Every path checked as a grainlab dataset (``DatasetError`` names the first bad one)."""
+    from dem_core.output import dataset_file
+
+    return [dataset_file(p) for p in paths]
+
+
+def _frame_count(path) -> int:
+    import netCDF4
+
+    with netCDF4.Dataset(path) as nc:
+        return len(nc.dimensions["frame"]) if "frame" in nc.dimensions else 0
+
+
+def _check_frame(option, value, n):
+    from dem_core.errors import UsageError
+
+    if n == 0:
+        return
+    if not -n <= value < n:
+        raise UsageError(f"{option} {value}: the dataset has {n} frame(s): 0..{n - 1}, or -{n}..-1 from the end")
 
 
 def _sweep_folder(args):
@@ -43,7 +59,14 @@ def _sweep_folder(args):
 
 
 def cmd_report(args):
-    dirs = [p for p in args.runs if os.path.isdir(p)]
+    from dem_core.checks import output_folder
+    from dem_core.errors import UsageError
+
+    if args.dpi <= 0 or args.dpi > 2000:
+        raise UsageError(f"--dpi {args.dpi}: must lie in 1..2000 (dots per inch of the figures)")
+    if not (args.tolerance > 0):
+        raise UsageError(f"--tolerance {args.tolerance}: must be a positive fraction")
+    dirs = [p for p in args.runs if os.path.isdir(p) and not p.endswith(".nc")]
     if dirs:
         folder = _sweep_folder(args)
         if folder is None:
@@ -52,6 +75,7 @@ def cmd_report(args):
             return 2
         from postprocess.sweep_report import make_sweep_report
 
+        output_folder(args.output)
         try:
             path = make_sweep_report(folder, args.output, command=_command_line(args), tolerance=args.tolerance,
                                      dpi=args.dpi)
@@ -60,25 +84,43 @@ def cmd_report(args):
             return 2
         print(f"report: {path}")
         return 0
-    if _missing(args.runs):
-        return 2
+    files = _datasets(args.runs)
+    for f in files:
+        if os.path.realpath(f) == os.path.realpath(args.output):
+            raise UsageError(f"-o {args.output}: that is a dataset to report on")
+    output_folder(args.output)
+    if args.frame != -1:
+        for f in files:
+            _check_frame("--frame", args.frame, _frame_count(f))
     from postprocess.report import make_report
 
-    path = make_report(args.runs, args.output, command=_command_line(args), frame=args.frame,
+    path = make_report(files, args.output, command=_command_line(args), frame=args.frame,
                        tolerance=args.tolerance, dpi=args.dpi, chunks=None if args.eager else "lazy")
     print(f"report: {path}")
     return 0
 
 
 def cmd_vtk(args):
-    if _missing([args.run]):
-        return 2
-    from postprocess.vtk import export_vtk
+    from dem_core.checks import output_folder
+    from dem_core.errors import DatasetError, UsageError
 
+    (path,) = _datasets([args.run])
+    n = _frame_count(path)
+    if n == 0:
+        raise DatasetError(f"{args.run}: the dataset holds no frames (its run stopped before the first "
+                           "one was written): there is nothing to export")
     frames = None
     if args.frames:
-        frames = [int(f) for f in args.frames.split(",") if f.strip()]
-    out = export_vtk(args.run, args.output, frames=frames, encoding="ascii" if args.ascii else "raw")
+        try:
+            frames = [int(f) for f in args.frames.split(",") if f.strip()]
+        except ValueError:
+            raise UsageError(f"--frames {args.frames!r}: expected comma-separated frame numbers") from None
+        for f in frames:
+            _check_frame("--frames", f, n)
+    output_folder(args.output, "the VTK files")
+    from postprocess.vtk import export_vtk
+
+    out = export_vtk(path, args.output, frames=frames, encoding="ascii" if args.ascii else "raw")
     n = len(out["particles"])
     print(f"{n} frame(s) written to {args.output}; open {out['pvd']} in ParaView "
           "(particles: Glyph > Sphere, Scale Array = diameter, Scale Factor = 1)")

@@ -29,6 +29,7 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
     so far stays in ``output`` in the last two cases.
     """
     from dem_core import SceneError, SimulationError
+    from dem_core.errors import DatasetError, OutputError, Terminated
 
     try:
         return 0, run_scene_file(path, output, overrides=overrides, threads=threads, progress=progress,
@@ -36,9 +37,18 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
     except SceneError as exc:
         print(f"{prog}: invalid scene: {exc}", file=sys.stderr)
         return 2, None
+    except DatasetError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2, None
+    except OutputError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return (3 if getattr(exc, "during_run", False) else 2), None
     except SimulationError as exc:
         print(f"{prog}: stopped: {exc}\n(the dataset written so far is in {output})", file=sys.stderr)
         return 3, None
+    except Terminated:
+        print(f"\n{prog}: terminated (SIGTERM); the dataset so far is in {output}", file=sys.stderr)
+        return 143, None
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted; the dataset so far is in {output}", file=sys.stderr)
         return 130, None
@@ -47,8 +57,9 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
 def cmd_demo(args):
     from grainlab.cli import _preset_path
 
-    out_dir = args.output
-    os.makedirs(out_dir, exist_ok=True)
+    from dem_core.checks import output_folder
+
+    out_dir = output_folder(args.output, "the demo's dataset and report")
     nc = os.path.join(out_dir, "demo.nc")
     rc, _ = run_for_cli("grainlab demo", _preset_path("demo"), nc, overrides=args.set, threads=args.threads,
                         progress=not args.quiet)

@@ -33,8 +33,17 @@ def _command_line(args) -> str:
 
 
 def cmd_sweep(args):
+    from dem_core.checks import output_folder
     from dem_core.errors import SceneError
     from dem_core.sweep import PRESETS, plan_sweep, preset
+    from grainlab.cli import positive_int
+
+    positive_int("--workers", args.workers)
+    positive_int("--threads-per-case", args.threads_per_case, allow_none=False)
+    if not args.interval > 0:
+        from dem_core.errors import UsageError
+
+        raise UsageError(f"--interval {args.interval}: must be a positive number of seconds")
 
     try:
         if args.scene in PRESETS:
@@ -58,9 +67,18 @@ def cmd_sweep(args):
     except SceneError as exc:
         print(f"grainlab sweep: {exc}", file=sys.stderr)
         return 2
+    bad = plan.validate()
     if args.dry_run:
         print(plan.describe())
+        if bad:
+            for name, msg in bad:
+                print(f"grainlab sweep: case {name}: invalid scene: {msg}", file=sys.stderr)
+            return 2
         return 0
+    if bad:
+        name, msg = bad[0]
+        raise SceneError(f"case {name} ({len(bad)} of {len(plan.cases)} case(s) invalid): {msg}")
+    output_folder(args.output, "the sweep")
     try:
         import distributed  # noqa: F401
     except ImportError:

@@ -17,9 +17,21 @@ def _preset_path(name):
         return None
 
 
+def positive_int(option, value, allow_none=True):
+    """A command-line count: a whole number >= 1 (or None where the option is optional)."""
+    from dem_core.errors import UsageError
+
+    if value is None and allow_none:
+        return None
+    if not isinstance(value, int) or value < 1:
+        raise UsageError(f"{option} {value}: must be a whole number >= 1")
+    return value
+
+
 def cmd_run(args):
     from grainlab._cmd_shear import run_for_cli
 
+    positive_int("--threads", args.threads)
     path = _preset_path(args.scene)
     if path is None:
         print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
@@ -30,9 +42,16 @@ def cmd_run(args):
 
 
 def cmd_verify(args):
+    from dem_core.integrate import check_courant
     from dem_core.verification import closure_convergence, run_verification
 
+    if args.courant is not None:
+        check_courant(args.courant)
     if args.closure:
+        if _preset_path(args.closure) is None:
+            from dem_core.errors import SceneError
+
+            raise SceneError(f"--closure {args.closure!r}: no scene file or preset of that name")
         closure_convergence(args.closure, overrides=args.set, out=sys.stdout)
         return 0
     ok = run_verification(courant=args.courant, quick=args.quick, out=sys.stdout)
@@ -76,7 +95,53 @@ def main(argv=None):
 
     args = parser.parse_args(argv)
     _show_warnings_plainly()
-    return args.func(args)
+    return run_command(args)
+
+
+def run_command(args) -> int:
+    """The one error path of every subcommand: a user error is one line
+    ``grainlab <cmd>: <what is wrong>`` and exit status 2; a run the watchdog or a write error
+    stopped, 3; Ctrl-C 130 and SIGTERM 143 (the dataset closed, saying so); anything else is a
+    bug in grainlab: its traceback, a line saying so, and 1."""
+    import signal
+    import traceback
+
+    from dem_core.errors import (DatasetError, OutputError, SceneError, SimulationError, Terminated,
+                                 UsageError)
+
+    prog = f"grainlab {args.command}"
+
+    def on_sigterm(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        return args.func(args)
+    except SceneError as exc:
+        print(f"{prog}: invalid scene: {exc}", file=sys.stderr)
+        return 2
+    except (DatasetError, UsageError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    except OutputError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 3 if getattr(exc, "during_run", False) else 2
+    except SimulationError as exc:
+        print(f"{prog}: stopped: {exc}", file=sys.stderr)
+        return 3
+    except Terminated:
+        print(f"\n{prog}: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception:  # noqa: BLE001 - the last resort: a bug, said to be one
+        traceback.print_exc()
+        print(f"{prog}: internal error: this is a bug in grainlab, not a problem with your input; "
+              "please report it with the traceback above", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _show_warnings_plainly():

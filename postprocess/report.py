@@ -16,7 +16,7 @@ import shlex
 import numpy as np
 
 import energy
-from energy._io import frame_index, is_shear, open_dataset, phase_names
+from energy._io import frame_index, is_shear, open_dataset, phase_names, reached
 
 from . import plots as P
 from . import shear as _shear
@@ -73,6 +73,25 @@ def _df_markdown(df, float_fmt="{:.4g}"):
                          else ("-" if isinstance(v, (float, np.floating)) else str(v)))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _missing_notes(ds) -> list:
+    """What a stopped run's dataset lacks, in words, for the top of its section."""
+    notes = []
+    status = str(ds.attrs.get("run_status", "unknown"))
+    if status != "complete":
+        notes.append(f"The run did not complete: {status}. Everything below is what it wrote before it ended.")
+    if not ds.sizes.get("frame", 0):
+        notes.append("The dataset holds no frames: no energy maps, force networks or fabric.")
+    if is_shear(ds) and not reached(ds, "shear"):
+        notes.append("The run never reached the shear phase: no shear response, Formula 5 or shear-phase closure.")
+    warn = ds.attrs.get("warnings")
+    if warn and warn != "[]":
+        import json
+
+        for text in json.loads(warn):
+            notes.append(f"Warning from the run: {text}")
+    return notes
 
 
 class _Writer:
@@ -149,11 +168,17 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
     verdicts = []
     for k, (ds, label, src) in enumerate(zip(dss, labels, shown)):
         pre = f"run{k + 1}_" if len(dss) > 1 else ""
-        shear = is_shear(ds)
+        box = is_shear(ds)
+        shear = box and reached(ds, "shear")      # a shear box stopped before shearing is not
         w.add(f"## {'Run ' + str(k + 1) + ': ' if len(dss) > 1 else ''}{ds.attrs.get('title', label)}", "",
               _meta_table(ds, src), "")
+        for note in _missing_notes(ds):
+            w.add(f"> **{note}**", "")
+        if not ds.sizes.get("time", 0):
+            w.add("*The dataset holds no time samples: there is nothing more to report.*", "")
+            continue
         # -------- closure
-        phases = [None] + (["shear"] if shear and "shear" in phase_names(ds) else [])
+        phases = [None] + (["shear"] if shear else [])
         for ph in phases:
             b = energy.balance(ds, ph, tolerance=tolerance)
             verdicts.append((label, b.phase, b.passed))
@@ -189,6 +214,8 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
             w.figure(lambda: P.shear_forces_figure(ds), f"{pre}shear_forces.png",
                      "F_st, F_sb and the normal force (paper Fig. 6)")
             w.figure(lambda: P.formula5_figure(ds), f"{pre}formula5.png", "The ten Formula-5 terms (paper Fig. 5)")
+        elif box:
+            w.add("*No shear phase in this dataset: the shear figures (paper Fig. 3, 5, 6, 12) are skipped.*", "")
         else:
             w.add("*Not a shear-box run: the shear figures (paper Fig. 3, 5, 6, 12) are skipped.*", "")
         w.add("### Forces", "")
@@ -238,7 +265,7 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
     if len(dss) > 1:
         w.add("## Overlays", "", "One figure per quantity, one curve per run.", "")
         all_shear = all(is_shear(d) for d in dss)
-        ph = "shear" if all(is_shear(d) and "shear" in phase_names(d) for d in dss) else None
+        ph = "shear" if all(is_shear(d) and reached(d, "shear") for d in dss) else None
         common = [t for t in energy.term_names(dss[0]) if all(t in energy.term_names(d) for d in dss[1:])]
         if overlays is None:
             overlays = (["tau", "epsilon_v", "stress_ratio"] if all_shear else []) + common + [

@@ -47,7 +47,9 @@ def test_balance_finds_the_injected_residual():
     assert b.summary["dissipation"] == pytest.approx(D[-1])
     assert b.summary["residual_relative_work"] == pytest.approx(abs(R[-1]) / abs(W[-1]))
     assert b.summary["residual_relative_dissipation"] == pytest.approx(abs(R[-1]) / D[-1])
-    scale = max(np.max(np.abs(W)), np.max(D))
+    # the energy exchanged: work, dissipation, and the potential energy gravity released
+    pot = ds["energy_potential_gravity"].values - ds["energy_potential_gravity"].values[0]
+    scale = max(np.max(np.abs(W)), np.max(D), np.max(np.abs(pot)))
     assert b.summary["residual_relative"] == pytest.approx(np.max(np.abs(R)) / scale)
     assert b.summary["stored_consistent"] is True and b.summary["stored_difference"] < 1e-15
     # the verdict follows the tolerance around the known relative residual

@@ -111,6 +111,24 @@ class ShearBox:
         if "count" not in smp or smp["count"] < 1:
             raise SceneError("sample.count: required, the number of spheres (>= 1)")
         n = int(smp["count"])
+        from ..checks import check_memory
+
+        check_memory(n, "sample.count")
+        # shear-phase settings are checked now, not after the preparation they would waste
+        from ..integrate import check_courant
+
+        check_courant(d["simulation"].get("courant", 0.2))
+        if "shear_speed" in pr and not (isinstance(pr["shear_speed"], (int, float)) and pr["shear_speed"] > 0):
+            raise SceneError(f"protocol.shear_speed = {pr['shear_speed']!r}: must be a positive speed [m/s]")
+        for key in ("max_inertial_number", "consolidation_tolerance", "kinetic_ratio", "deposition_kinetic_ratio",
+                    "servo_relax", "servo_max_speed", "preparation_min_steps_per_contact",
+                    "max_deposition_time", "max_consolidation_time"):
+            if key in pr and not pr[key] > 0:
+                raise SceneError(f"protocol.{key} = {pr[key]!r}: must be positive")
+        check_courant(pr["preparation_courant"])
+        for key in ("samples", "shear_samples", "frames"):
+            if not pr[key] >= (0 if key == "frames" else 1):
+                raise SceneError(f"protocol.{key} = {pr[key]!r}: must be >= {0 if key == 'frames' else 1}")
         seed = int(smp.get("seed", d["simulation"].get("seed", 0)))
         if ("radius" in smp) == ("grading" in smp):
             raise SceneError("sample: give exactly one of radius (mono-disperse) or grading (poly-disperse)")
@@ -132,6 +150,10 @@ class ShearBox:
         if not (0.05 <= fill <= 0.35):
             raise SceneError(f"sample.column_fill = {fill!r}: the solid fraction of the placement column must lie in [0.05, 0.35]")
         rmax = float(radius.max())
+        for key, size in (("length", self.length), ("width", self.width)):
+            if size <= 2.0 * rmax:
+                raise SceneError(f"shear_box.{key} = {size:.4g} m: narrower than the largest sphere "
+                                 f"({2 * rmax:.4g} m across); the box must hold the sample")
         # the centres of the column's spheres keep a radius from every wall: fill that volume
         column = v_solid / (fill * (self.length - 2 * rmax) * (self.width - 2 * rmax)) + 2 * rmax
         est_h0 = v_solid / (0.62 * area)
@@ -581,10 +603,14 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
     skipped and the run starts at shearing from that sample (its key must match this scene's).
     """
     from ..api import describe
-    from ..output import read_checkpoint, write_checkpoint
+    from ..output import read_checkpoint
     from ..solver import checkpoint, restore
 
+    from ..checks import output_file
+
     t_start = _time.perf_counter()
+    output_file(output, inputs=[scene.source, from_checkpoint])     # before the compile
+    ck = read_checkpoint(from_checkpoint) if from_checkpoint is not None else None
     box = ShearBox(scene, threads=threads, log=log)
     sim = box.sim
     key = preparation_key(scene)
@@ -592,9 +618,7 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
     log(f"shear box {box.length * 1e3:.4g} x {box.width * 1e3:.4g} mm, shear plane at "
         f"{box.lower_height * 1e3:.4g} mm, {sim.P.position.shape[0]} spheres (mean d = "
         f"{box.mean_diameter * 1e3:.4g} mm), sigma_n = {box.normal_stress / 1e3:.4g} kPa")
-    ck = None
-    if from_checkpoint is not None:
-        ck = read_checkpoint(from_checkpoint)
+    if ck is not None:
         if ck.get("preparation_key") != key:
             raise SceneError(f"{from_checkpoint}: its sample was prepared with other settings "
                              f"(key {ck.get('preparation_key')} vs this scene's {key}); a checkpoint "
@@ -610,8 +634,8 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
             box.deposit(writer, progress)
             box.consolidate(writer, progress)
             box.results["shear_start_time"] = sim.time
-            write_checkpoint(writer.nc, checkpoint(sim), preparation_key=key,
-                             **{k: v for k, v in box.results.items() if isinstance(v, float)})
+            writer.write_checkpoint(checkpoint(sim), preparation_key=key,
+                                    **{k: v for k, v in box.results.items() if isinstance(v, float)})
         else:
             restore(sim, ck)
             box.phase = "consolidation"
@@ -631,30 +655,31 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
         t_shear = _time.perf_counter()
         box.shear(writer, progress)
         box.results["shear_seconds"] = _time.perf_counter() - t_shear
-    except KeyboardInterrupt:
-        status = f"interrupted at step {box.sim.step} (phase {box.phase})"
+        # the summary goes into the dataset before it is closed (one consolidation, no rewrite)
+        summary = dict(box.results)
+        writer.set_attrs(**shear_attrs(box))
+        summary.update(analyse(writer.time_series()))
+        summary["wall_seconds"] = _time.perf_counter() - t_start
+        sim = box.sim
+        summary["solver_seconds"] = sim.wall_seconds
+        summary["compile_seconds"] = sim.compile_seconds
+        summary["steps"] = sim.step
+        summary["tangential_model"] = sim.requested_tangential
+        summary["warnings"] = accuracy_warnings(summary, sim) + list(sim.warnings)
+        writer.set_attrs(summary=json.dumps(summary))
+    except KeyboardInterrupt as exc:
+        status = f"{getattr(exc, 'verb', 'interrupted')} at step {box.sim.step} (phase {box.phase})"
         raise
     except Exception as exc:
         status = f"failed in phase {box.phase}: {type(exc).__name__}: {exc}"
+        exc.during_run = True            # an error of the run, not of its input (exit status 3)
         raise
     finally:
         writer.set_attrs(**shear_attrs(box))
         writer.close(status)
-    summary = dict(box.results)
-    summary.update(analyse(output))
-    summary["wall_seconds"] = _time.perf_counter() - t_start
-    sim = box.sim
-    summary["solver_seconds"] = sim.wall_seconds
-    summary["compile_seconds"] = sim.compile_seconds
-    summary["steps"] = sim.step
-    summary["tangential_model"] = sim.requested_tangential
-    summary["warnings"] = accuracy_warnings(summary, sim)
     for w in summary["warnings"]:
-        log(f"warning: {w}")
-    import netCDF4
-
-    with netCDF4.Dataset(output, "a") as nc:
-        nc.setncattr("summary", json.dumps(summary))
+        if w not in sim.warnings:
+            log(f"warning: {w}")
     log("summary: peak stress ratio {peak_stress_ratio:.4f} at gamma = {shear_strain_at_peak:.4f} "
         "(vertical strain {vertical_strain_at_peak:+.4f}); residual {residual_stress_ratio:.4f}; "
         "dilation at end {final_vertical_strain:+.4f}; servo within {servo_p95_deviation:.2%} "

@@ -1,0 +1,245 @@
+"""Crash-safe storage of a run while it is written: a folder of parts, consolidated at the end.
+
+A run that writes ``RUN.nc`` keeps, until it ends, a folder ``RUN.nc.parts/``:
+
+    meta.nc           dimensions, static variables and global attributes, no rows
+    attrs.json        the global attributes set since (phase names, results, run status)
+    time.json         the layout of one time sample (field names, dtypes, shapes)
+    time.bin          the time samples, one fixed-size binary record each, appended
+    frame-000007.nc   one frame: the particle state and its contacts
+    checkpoint.nc     the consolidated sample of a shear box (group ``checkpoint``)
+    writer.pid        the process writing it
+
+Every part but the time log is written under a temporary name and renamed into place (frames
+are synced to disk first), and the time log only grows by whole records, a record cut short
+by a kill being ignored: a kill at any instant, SIGKILL included, leaves every completed frame
+and sample readable. ``RunWriter.close`` consolidates the parts into ``RUN.nc`` (itself
+written under a temporary name and renamed) and removes the folder. A run that was killed
+leaves the folder; ``output.open_run`` recovers it into ``RUN.nc`` (or, while its writer still
+runs, into a temporary copy) with a ``run_status`` that says what happened.
+"""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import socket
+import tempfile
+
+import numpy as np
+
+from .errors import OutputError
+
+SUFFIX = ".parts"
+META, ATTRS, TIME_LAYOUT, TIME_LOG, CHECKPOINT, PID = (
+    "meta.nc", "attrs.json", "time.json", "time.bin", "checkpoint.nc", "writer.pid")
+
+
+def folder(path) -> str:
+    return os.fspath(path) + SUFFIX
+
+
+def frame_name(k: int) -> str:
+    return f"frame-{k:06d}.nc"
+
+
+def cause(exc: BaseException, path) -> str:
+    """Plain words for an OS or HDF5 error while writing ``path`` (disk full is named as such,
+    with the free space, because HDF5 reports it as a bare 'HDF error')."""
+    d = os.path.dirname(os.path.abspath(os.fspath(path))) or "."
+    try:
+        free = shutil.disk_usage(d).free
+    except OSError:
+        free = None
+    if getattr(exc, "errno", None) == errno.ENOSPC or (free is not None and free < 1 << 20):
+        return f"the disk is full ({free if free is not None else '?'} bytes free in {d})"
+    if getattr(exc, "errno", None) in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"no permission to write in {d}"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def atomic(path, write, sync=False) -> None:
+    """Write ``path`` through ``write(tmp_path)`` under a temporary name, then rename it into
+    place (optionally synced to disk first): readers see the old file or the new, never half."""
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    try:
+        write(tmp)
+        if sync:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, (OSError, RuntimeError)) and not isinstance(exc, OutputError):
+            raise OutputError(f"cannot write {path}: {cause(exc, path)}") from exc
+        raise
+
+
+def write_json(path, data) -> None:
+    def w(tmp):
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, default=_plain)
+    atomic(path, w)
+
+
+def _plain(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def read_json(path, default=None):
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return default
+
+
+# --------------------------------------------------------------------------- the time log
+class TimeLog:
+    """Time samples as fixed-size binary records appended to ``time.bin``; the layout (name,
+    dtype, shape of each field, in order) is in ``time.json``."""
+
+    def __init__(self, parts: str, fields: list):
+        self.dtype = np.dtype([(name, dt, tuple(shape)) for name, dt, shape in fields])
+        write_json(os.path.join(parts, TIME_LAYOUT), [[n, str(np.dtype(d)), list(s)] for n, d, s in fields])
+        self.path = os.path.join(parts, TIME_LOG)
+        self.fh = open(self.path, "ab")
+        self.count = 0
+
+    def append(self, row: dict) -> None:
+        rec = np.zeros(1, self.dtype)
+        for name in self.dtype.names:
+            rec[name] = row.get(name, np.nan)
+        try:
+            self.fh.write(rec.tobytes())
+            self.fh.flush()
+        except OSError as exc:
+            raise OutputError(f"cannot write time sample {self.count} to {self.path}: {cause(exc, self.path)}") from exc
+        self.count += 1
+
+    def close(self):
+        if not self.fh.closed:
+            self.fh.close()
+
+
+def read_time_log(parts: str):
+    """The whole records of a parts folder's time log (a structured array), or None."""
+    layout = read_json(os.path.join(parts, TIME_LAYOUT))
+    if layout is None:
+        return None
+    dtype = np.dtype([(n, d, tuple(s)) for n, d, s in layout])
+    path = os.path.join(parts, TIME_LOG)
+    size = os.path.getsize(path) if os.path.exists(path) else 0
+    n = size // dtype.itemsize if dtype.itemsize else 0
+    return np.fromfile(path, dtype=dtype, count=n) if n else np.zeros(0, dtype)
+
+
+def frames(parts: str) -> list:
+    return sorted(f for f in os.listdir(parts) if f.startswith("frame-") and f.endswith(".nc"))
+
+
+# --------------------------------------------------------------------------- consolidation
+def writer_alive(parts: str) -> bool:
+    info = read_json(os.path.join(parts, PID), {})
+    if info.get("host") != socket.gethostname() or "pid" not in info:
+        return False
+    try:
+        os.kill(int(info["pid"]), 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def consolidate(parts: str, final: str, status: str | None = None, remove: bool = True) -> str:
+    """Write the parts as one dataset ``final`` (through a temporary name); returns its path.
+
+    ``status`` replaces ``run_status`` when given. The parts folder is removed afterwards if
+    ``remove``. The time samples and frames are appended in order; a frame whose part is missing
+    (a kill while it was written) ends the frames there.
+    """
+    import netCDF4
+
+    meta = os.path.join(parts, META)
+    if not os.path.isfile(meta):
+        raise OutputError(f"{parts}: no {META}: the run was stopped before it wrote anything")
+    attrs = read_json(os.path.join(parts, ATTRS), {})
+    if status is not None:
+        attrs["run_status"] = status
+    records = read_time_log(parts)
+
+    def write(tmp):
+        shutil.copyfile(meta, tmp)
+        with netCDF4.Dataset(tmp, "a") as nc:
+            if records is not None and records.size:
+                for name in records.dtype.names:
+                    if name in nc.variables:
+                        nc.variables[name][0:records.size] = records[name]
+            n_contact = 0
+            for k, name in enumerate(frames(parts)):
+                if name != frame_name(k):
+                    break
+                with netCDF4.Dataset(os.path.join(parts, name)) as fr:
+                    count = int(fr.variables["contact_count"][0])
+                    for var, v in fr.variables.items():
+                        if var not in nc.variables:
+                            continue
+                        if v.dimensions and v.dimensions[0] == "frame":
+                            nc.variables[var][k] = v[0]
+                        elif v.dimensions and v.dimensions[0] == "contact" and count:
+                            nc.variables[var][n_contact:n_contact + count] = v[:]
+                    n_contact += count
+            ck = os.path.join(parts, CHECKPOINT)
+            if os.path.isfile(ck):
+                with netCDF4.Dataset(ck) as src:
+                    _copy_group(src.groups["checkpoint"], nc.createGroup("checkpoint"))
+            for key, value in attrs.items():
+                nc.setncattr(key, value if not isinstance(value, (dict, list)) else json.dumps(value))
+            if "phase_names" in attrs and "phase" in nc.variables:
+                names = json.loads(attrs["phase_names"])
+                nc.variables["phase"].setncattr("flag_values", np.arange(len(names), dtype=np.int32))
+                nc.variables["phase"].setncattr("flag_meanings", " ".join(names))
+
+    atomic(final, write, sync=True)
+    if remove:
+        shutil.rmtree(parts, ignore_errors=True)
+    return final
+
+
+def _copy_group(src, dst) -> None:
+    for name, dim in src.dimensions.items():
+        dst.createDimension(name, len(dim))
+    for name, v in src.variables.items():
+        out = dst.createVariable(name, v.dtype, v.dimensions, zlib=True, complevel=4)
+        out[...] = v[...]
+    for key in src.ncattrs():
+        dst.setncattr(key, src.getncattr(key))
+
+
+def recover(path: str) -> str:
+    """A readable dataset for ``path`` whose run left only its parts: ``path`` itself when the
+    writer is gone (its status says it was killed unless it said more), else a temporary copy
+    (the run goes on writing)."""
+    parts = folder(path)
+    attrs = read_json(os.path.join(parts, ATTRS), {})
+    status = attrs.get("run_status", "running")
+    records = read_time_log(parts)
+    last = int(records["step"][-1]) if records is not None and records.size else 0
+    if writer_alive(parts):
+        tmp = os.path.join(tempfile.mkdtemp(prefix="grainlab-view-"), os.path.basename(path))
+        return consolidate(parts, tmp, status=f"running (read at step {last} from its parts)", remove=False)
+    if status == "running":
+        status = (f"killed at step {last} (the process ended without closing the dataset; "
+                  "recovered from its parts: every completed frame and sample is kept)")
+    return consolidate(parts, path, status=status)
