@@ -46,6 +46,34 @@ def _source_hash() -> str:
     return h.hexdigest()[:16]
 
 
+#: the order in which Numba tries its threading layers, unless the user chose one
+#: (``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY``). Numba's own order puts
+#: TBB first, and a TBB runtime comes with Debian's libtbb12 and with every conda environment;
+#: measured on a 2-core VM, one ``prange`` region then costs 120-780 us against 2.4 us with
+#: OpenMP and 140 us with the workqueue, so that 2 threads ran a 1,500-sphere demo 30 to 300
+#: times slower than 1 thread. OpenMP first, then the workqueue; TBB only when neither loads.
+THREADING_PRIORITY = ["omp", "workqueue", "tbb"]
+SLOW_LAYERS = ("tbb", "workqueue")
+
+
+def _setup_threading():
+    import numba
+
+    if os.environ.get("NUMBA_THREADING_LAYER") or os.environ.get("NUMBA_THREADING_LAYER_PRIORITY"):
+        return                         # the user's choice stands (Simulation says if it is slow)
+    numba.config.THREADING_LAYER_PRIORITY = list(THREADING_PRIORITY)
+
+
+def threading_layer() -> str | None:
+    """The threading layer this process runs on (None before its first parallel region)."""
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:
+        return None
+
+
 def _setup_cache():
     import numba
 
@@ -69,5 +97,6 @@ def _setup_cache():
 
 
 _setup_cache()
+_setup_threading()
 
 LEAF = dict(cache=CACHE, fastmath=FASTMATH, nogil=True)

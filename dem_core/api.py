@@ -1,8 +1,6 @@
 """``run(scene, output)``: build a scene, run it to its duration, write the dataset."""
 from __future__ import annotations
 
-import math
-import time as _time
 
 from .errors import SimulationError
 from .output import RunWriter
@@ -48,10 +46,10 @@ def run(scene, output, *, progress=True, threads=None, log=print):
         sample_every = max(1, steps // max(1, out["samples"]))
     writer = RunWriter(output, sim, scene_toml=scene.text_with_overrides(),
                        title=scene.title, contacts=out["contacts"])
-    writer.sample("run")
-    writer.frame("run")
     status = "complete"
     try:
+        writer.sample("run")
+        writer.frame("run")
         run_phase(sim, writer, duration=duration, sample_every=sample_every, frames=out["frames"],
                   phase="run", progress=progress)
     except SimulationError as exc:

@@ -7,7 +7,7 @@ Every quantity is SI: Young's modulus and shear modulus [Pa], density [kg/m^3], 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .errors import SceneError
 

@@ -7,7 +7,6 @@ have closed the skin, i.e. until the largest displacement since the build exceed
 rebuild the particles are renumbered in cell order (a lexicographic space-filling order) so that
 neighbours sit together in memory, and the per-contact history is carried over by pair key.
 """
-import math
 
 import numpy as np
 from numba import njit, prange

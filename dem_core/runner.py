@@ -13,7 +13,6 @@ import time as _time
 
 from tqdm.auto import tqdm
 
-from .errors import SimulationError
 
 
 def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None, frames=0,

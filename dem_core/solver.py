@@ -538,6 +538,14 @@ class Simulation:
         self._advance(0, False, True, False, self.dt, self.gravity, self.skin, self.limits,
                       self.table, self.P, self.C, self.WP, self.W, self.K)
         self.compile_seconds = _time.perf_counter() - t0
+        from ._config import SLOW_LAYERS, threading_layer
+
+        self.threading_layer = threading_layer() if threads > 1 else "none (1 thread)"
+        if self.threading_layer in SLOW_LAYERS:
+            self.warn("threading_layer", f"Numba runs the {threads} threads on its '{self.threading_layer}' "
+                      "threading layer, where each parallel region costs 0.1-0.8 ms: with fewer than about "
+                      "10,000 spheres 2 threads can be slower than 1; set NUMBA_THREADING_LAYER=omp (OpenMP, "
+                      "about 2 us a region) or simulation.threads = 1")
         self.contact_time_coefficient = wd.contact_time_coefficient(self)
         self.max_approach_speed = 0.0
         self.run_max_approach_speed = 0.0

@@ -144,7 +144,7 @@ def plot(rows, path):
 
 
 def markdown(rows, rec, command, meta):
-    lines = [f"# Speed against error", "", "Regenerate with:", "", "```", command, "```", "",
+    lines = ["# Speed against error", "", "Regenerate with:", "", "```", command, "```", "",
              meta, "",
              "| model | C | shear-phase wall time [s] | steps | closure residual / W_b | max overlap ratio | "
              "tau(gamma) RMS dev. | eps_v(gamma) RMS dev. | peak stress ratio | peak dev. | final eps_v |",

@@ -35,7 +35,7 @@ from .impact_reference import convergence as ledger_convergence
 from .impact_reference import ORDER_MIN, oblique_reference, print_convergence
 from .watchdog import MIN_STEPS_PER_CONTACT
 from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
-                        hertz_impact, hertz_stiffness, sphere_mass)
+                        hertz_impact, sphere_mass)
 from .scenes import impacts as scenes
 
 DEFAULT_COURANT = 0.05
@@ -653,8 +653,8 @@ def _run_verification(courant, quick, out) -> bool:
     C = _courant(courant)
     energy_c = ENERGY_COURANTS if courant is None else (C, 0.5 * C)
     t0 = time.perf_counter()
-    print(f"grainlab verify: particle-level benchmarks (Chung & Ooi 2011, Granular Matter 13, "
-          f"Tests 1-4) and conservation checks", file=out)
+    print("grainlab verify: particle-level benchmarks (Chung & Ooi 2011, Granular Matter 13, "
+          "Tests 1-4) and conservation checks", file=out)
     print(f"Courant number C = {C:g} (dt = C x Rayleigh time) for T1-T4, sliding, "
           f"rolling; momentum at C = {MOMENTUM_COURANT:g}; energy at C = {energy_c[0]:g} and {energy_c[1]:g}" + ("  [quick]" if quick else ""),
           file=out)

@@ -10,7 +10,7 @@ table (friction, damping). A servo wall moves along its normal to hold a target 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

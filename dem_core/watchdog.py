@@ -31,11 +31,10 @@ compiled step loop already keeps; nothing adds work to the step loop but one run
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
-from .errors import GrainlabWarning, SimulationError
+from .errors import SimulationError
 from .materials import hertz_impact
 
 MIN_STEPS_PER_CONTACT = 30.0

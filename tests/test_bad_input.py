@@ -7,11 +7,9 @@ runs leave: ``report`` and ``vtk`` either work on them, saying what is missing, 
 in one line.
 """
 import os
-import shutil
 import signal
 
 import netCDF4
-import numpy as np
 import pytest
 
 from grainlab.cli import main

@@ -105,7 +105,7 @@ def test_steps_per_contact_are_measured_and_recorded(tmp_path):
     from dem_core import Scene, run
     from dem_core.output import open_run
 
-    toml = f"""
+    toml = """
 [simulation]
 duration = 2e-4
 courant = 0.05

@@ -1,5 +1,4 @@
 """A reduced shear box end to end: preparation, consolidation, shearing, Formula 5, servo."""
-import json
 import os
 
 import numpy as np
@@ -9,7 +8,7 @@ import xarray as xr
 from dem_core import Scene
 from dem_core.output import attr_list
 from dem_core.scenes.sample import mass_grading, sample_diameters
-from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, analyse, run_shear_test
+from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, run_shear_test
 
 DEMO = os.path.join(os.path.dirname(__file__), "..", "dem_core", "scenes", "demo.toml")
 # 400 spheres, 7.5 diameters across: about the smallest box that shears quasi-statically (in a

@@ -1,4 +1,6 @@
 """Solver-level properties: neighbour lists, history carry-over, conservation laws, errors."""
+import os
+
 import numba
 import numpy as np
 import pytest
@@ -205,3 +207,42 @@ def test_two_threads_equal_one_thread():
         assert shares[0] == pytest.approx(e["dissipated_normal_damping"], rel=1e-9)
         assert shares[1] == pytest.approx(e["dissipated_tangential_damping"], rel=1e-9)
         assert shares[2] == pytest.approx(e["dissipated_sliding_friction"], rel=1e-9)
+
+
+def test_numba_prefers_openmp_to_tbb_unless_told():
+    """The threading layer is chosen, not fallen into: OpenMP first (TBB's region cost makes
+    two threads slower than one on small scenes); a user's NUMBA_THREADING_LAYER stands."""
+    import subprocess
+    import sys
+
+    code = ("import dem_core.solver, numba, numpy as np\n"
+            "from numba import njit, prange\n"
+            "@njit(parallel=True)\n"
+            "def f(a):\n"
+            "    for i in prange(a.size): a[i] += 1\n"
+            "f(np.zeros(8)); print(numba.config.THREADING_LAYER_PRIORITY, numba.threading_layer())")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert out.startswith("['omp', 'workqueue', 'tbb']")
+    import numba.np.ufunc.omppool  # noqa: F401 - OpenMP is available here, so it is the one used
+    assert out.split()[-1] == "omp"
+    forced = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                            env=dict(env, NUMBA_THREADING_LAYER="workqueue")).stdout
+    assert forced.split()[-1] == "workqueue"
+
+
+def test_a_slow_threading_layer_is_named_in_a_warning():
+    import subprocess
+    import sys
+
+    code = ("import warnings; warnings.simplefilter('always')\n"
+            "from dem_core import Simulation, Material\n"
+            "m = Material('g', 2500.0, 7e10, 0.22)\n"
+            "s = Simulation(position=[[0, 0, 0], [0.003, 0, 0]], radius=0.001, particle_material='g', materials=[m],\n"
+            "               gravity=(0, 0, 0), threads=2)\n"
+            "print(s.threading_layer, len(s.warnings))")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=dict(env, NUMBA_THREADING_LAYER="workqueue", NUMBA_NUM_THREADS="2"))
+    assert res.stdout.split() == ["workqueue", "1"]
+    assert "'workqueue' threading layer" in res.stderr and "NUMBA_THREADING_LAYER=omp" in res.stderr

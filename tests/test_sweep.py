@@ -10,7 +10,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 
 import netCDF4
 import numpy as np
@@ -19,7 +18,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from dem_core.errors import SceneError  # noqa: E402
-from dem_core.sweep import (MANIFEST, case_name, dataset_status, dimension_names, local_cluster,  # noqa: E402
+from dem_core.sweep import (case_name, dataset_status, dimension_names, local_cluster,  # noqa: E402
                             plan_sweep, preset, read_manifest, run_sweep, split_values)
 from grainlab.cli import main  # noqa: E402
 

@@ -17,25 +17,38 @@ from .._config import LEAF
 
 
 @njit(**LEAF)
-def wall_overlap(px, py, pz, center, axis1, axis2, normal, half1, half2, radius):
-    """Overlap [m] of a sphere (centre p, ``radius``) with a wall, and the unit contact normal
-    (from the wall to the centre). A negative overlap is the gap; returns (overlap, nx, ny, nz, h)
-    with h the signed height of the centre above the wall's plane [m]."""
+def _local(px, py, pz, center, axis1, axis2, normal):
+    """The centre relative to the wall: offset r (3), height h above the plane, and the
+    coordinates s1, s2 of its projection along the wall's axes [m]."""
     rx = px - center[0]
     ry = py - center[1]
     rz = pz - center[2]
     h = rx * normal[0] + ry * normal[1] + rz * normal[2]
     s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
     s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
+    return rx, ry, rz, h, s1, s2
+
+
+@njit(**LEAF)
+def _from_rim(rx, ry, rz, s1, s2, axis1, axis2, half1, half2):
+    """The vector from the nearest point of the rectangle (the projection clamped to it)."""
+    s1 = min(max(s1, -half1), half1)
+    s2 = min(max(s2, -half2), half2)
+    return (rx - s1 * axis1[0] - s2 * axis2[0], ry - s1 * axis1[1] - s2 * axis2[1],
+            rz - s1 * axis1[2] - s2 * axis2[2])
+
+
+@njit(**LEAF)
+def wall_overlap(px, py, pz, center, axis1, axis2, normal, half1, half2, radius):
+    """Overlap [m] of a sphere (centre p, ``radius``) with a wall, and the unit contact normal
+    (from the wall to the centre). A negative overlap is the gap; returns (overlap, nx, ny, nz, h)
+    with h the signed height of the centre above the wall's plane [m]."""
+    rx, ry, rz, h, s1, s2 = _local(px, py, pz, center, axis1, axis2, normal)
     if abs(s1) <= half1 and abs(s2) <= half2:
         return radius - h, normal[0], normal[1], normal[2], h
     if h <= 0.0:
         return -math.inf, normal[0], normal[1], normal[2], h
-    s1 = min(max(s1, -half1), half1)
-    s2 = min(max(s2, -half2), half2)
-    dx = rx - s1 * axis1[0] - s2 * axis2[0]
-    dy = ry - s1 * axis1[1] - s2 * axis2[1]
-    dz = rz - s1 * axis1[2] - s2 * axis2[2]
+    dx, dy, dz = _from_rim(rx, ry, rz, s1, s2, axis1, axis2, half1, half2)
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     # d >= h > 0 here (the centre lies beside the face, in front of the plane)
     return radius - d, dx / d, dy / d, dz / d, h
@@ -47,19 +60,10 @@ def wall_candidate(px, py, pz, center, axis1, axis2, normal, half1, half2, radiu
     motion inside the skin, see ``neighbors``): over the face at any depth, or beside it within
     ``skin`` of the rim from in front of the plane or from up to ``skin`` behind it (such a
     sphere may come round in front)."""
-    rx = px - center[0]
-    ry = py - center[1]
-    rz = pz - center[2]
-    h = rx * normal[0] + ry * normal[1] + rz * normal[2]
-    s1 = rx * axis1[0] + ry * axis1[1] + rz * axis1[2]
-    s2 = rx * axis2[0] + ry * axis2[1] + rz * axis2[2]
+    rx, ry, rz, h, s1, s2 = _local(px, py, pz, center, axis1, axis2, normal)
     if abs(s1) <= half1 and abs(s2) <= half2:
         return h < radius + skin
     if h <= -skin:
         return False
-    s1 = min(max(s1, -half1), half1)
-    s2 = min(max(s2, -half2), half2)
-    dx = rx - s1 * axis1[0] - s2 * axis2[0]
-    dy = ry - s1 * axis1[1] - s2 * axis2[1]
-    dz = rz - s1 * axis1[2] - s2 * axis2[2]
+    dx, dy, dz = _from_rim(rx, ry, rz, s1, s2, axis1, axis2, half1, half2)
     return dx * dx + dy * dy + dz * dz < (radius + skin) * (radius + skin)

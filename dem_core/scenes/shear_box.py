@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time as _time
 
 import numpy as np
@@ -625,9 +624,9 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
                              "seeds only runs that differ in shear-phase settings")
     writer = RunWriter(output, sim, scene_toml=scene.text_with_overrides(), title=scene.title,
                        extra_time=SHEAR_TIME, phase_names=PHASES, contacts=scene.data["output"]["contacts"])
-    writer.set_attrs(**shear_attrs(box), preparation_key=key)
     status = "complete"
     try:
+        writer.set_attrs(**shear_attrs(box), preparation_key=key)
         if ck is None:
             writer.sample("deposition", box.extra(sim))
             writer.frame("deposition")
