@@ -189,7 +189,7 @@ CASES = (
     ImpactCase("gross slip", 60.0, 0.092, 0.5),
     ImpactCase("stick", 10.0, 0.5, 0.5),
     ImpactCase("stick-slip", 8.0, 0.092, 0.5),
-    ImpactCase("stick, dashpot in the cap", 10.0, 0.5, 0.5, tangential_damping=0.3),
+    ImpactCase("stick-slip, dashpot in the cap", 8.0, 0.092, 0.5, tangential_damping=0.3),
 )
 
 

@@ -8,6 +8,8 @@ rebuild the particles are renumbered in cell order (a lexicographic space-fillin
 neighbours sit together in memory, and the per-contact history is carried over by pair key.
 """
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -39,14 +41,16 @@ def grid_for(position, cell_size, max_cells):
                 hi[k] = v
     size = cell_size
     dims = np.empty(3, np.int64)
-    while True:
-        total = 1
+    # counted in floats: a tiny cell in a large box would overflow int64
+    for _ in range(400):
+        total = 1.0
         for k in range(3):
-            dims[k] = int((hi[k] - lo[k]) / size) + 1
-            total *= dims[k]
+            total *= math.floor((hi[k] - lo[k]) / size) + 1.0
         if total <= max_cells:
             break
-        size *= 1.25
+        size *= max(1.25, (total / max_cells) ** (1.0 / 3.0))
+    for k in range(3):
+        dims[k] = int((hi[k] - lo[k]) / size) + 1
     return lo, size, dims
 
 

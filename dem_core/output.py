@@ -187,6 +187,7 @@ class RunWriter:
             "featureType": "trajectory",
         }
         self.attrs.update(attrs or {})
+        self._lock = parts.hold_lock(self.parts)
         parts.write_json(os.path.join(self.parts, parts.PID),
                          {"pid": os.getpid(), "host": socket.gethostname()})
         parts.atomic(os.path.join(self.parts, parts.META), self._write_meta)
@@ -374,12 +375,8 @@ class RunWriter:
         self.attrs.update(run_status=status, dt=self.sim.dt, courant=self.sim.courant,
                           wall_seconds=self.sim.wall_seconds, compile_seconds=self.sim.compile_seconds,
                           rebuilds=self.sim.rebuilds, warnings=json.dumps(self.sim.warnings))
-        self._write_attrs()
         try:
-            os.remove(os.path.join(self.parts, parts.PID))      # no longer being written
-        except OSError:
-            pass
-        try:
+            self._write_attrs()
             parts.consolidate(self.parts, self.path)
         except parts.OutputError as exc:
             ended = "" if status == "complete" else f"the run ended ({status}), and "
@@ -387,6 +384,8 @@ class RunWriter:
                                     f"(dem_core.open_run({self.path!r}) reads it)")
             err.during_run = True
             raise err from exc
+        finally:
+            parts.release(self._lock)               # a reader may now recover what is left
 
 
 def _create(nc, name, dims, units, long_name, dtype):
@@ -420,8 +419,9 @@ def dataset_file(path) -> str:
     if not os.path.exists(path) and os.path.isdir(parts.folder(path)):
         try:
             path = parts.recover(path)
-        except OutputError as exc:
-            raise DatasetError(f"{path}: its run left a parts folder that cannot be recovered: {exc}") from None
+        except (OutputError, OSError) as exc:
+            if not os.path.exists(path):      # (else its writer consolidated it meanwhile)
+                raise DatasetError(f"{path}: its run left a parts folder that cannot be read: {exc}") from None
     if not os.path.exists(path):
         raise DatasetError(f"{path}: no such dataset")
     if os.path.isdir(path):
@@ -479,7 +479,8 @@ def write_checkpoint(nc, ck: dict, **attrs):
     """Store a checkpoint (``solver.checkpoint``) in the group ``checkpoint`` of an open
     netCDF4 dataset (or a path, opened for appending)."""
     own = isinstance(nc, (str, os.PathLike))
-    ds = netCDF4.Dataset(os.fspath(nc), "a" if os.path.exists(nc) else "w") if own else nc
+    fresh = own and not (os.path.exists(nc) and os.path.getsize(nc) > 0)     # (an empty placeholder too)
+    ds = netCDF4.Dataset(os.fspath(nc), "w" if fresh else "a") if own else nc
     try:
         g = ds.createGroup("checkpoint")
         for name, value in ck.items():

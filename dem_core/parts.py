@@ -24,7 +24,6 @@ import errno
 import json
 import os
 import shutil
-import socket
 import tempfile
 
 import numpy as np
@@ -32,8 +31,8 @@ import numpy as np
 from .errors import OutputError
 
 SUFFIX = ".parts"
-META, ATTRS, TIME_LAYOUT, TIME_LOG, CHECKPOINT, PID = (
-    "meta.nc", "attrs.json", "time.json", "time.bin", "checkpoint.nc", "writer.pid")
+META, ATTRS, TIME_LAYOUT, TIME_LOG, CHECKPOINT, PID, LOCK = (
+    "meta.nc", "attrs.json", "time.json", "time.bin", "checkpoint.nc", "writer.pid", "writer.lock")
 
 
 def folder(path) -> str:
@@ -60,11 +59,15 @@ def cause(exc: BaseException, path) -> str:
 
 
 def atomic(path, write, sync=False) -> None:
-    """Write ``path`` through ``write(tmp_path)`` under a temporary name, then rename it into
-    place (optionally synced to disk first): readers see the old file or the new, never half."""
+    """Write ``path`` through ``write(tmp_path)`` under a temporary name of its own (two
+    writers never share one), then rename it into place (optionally synced to disk first):
+    readers see the old file or the new, never half."""
     path = os.fspath(path)
-    tmp = path + ".tmp"
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(prefix=os.path.basename(path) + ".", suffix=".tmp",
+                                   dir=os.path.dirname(os.path.abspath(path)))
+        os.close(fd)
         write(tmp)
         if sync:
             fd = os.open(tmp, os.O_RDONLY)
@@ -75,7 +78,8 @@ def atomic(path, write, sync=False) -> None:
         os.replace(tmp, path)
     except BaseException as exc:
         try:
-            os.remove(tmp)
+            if tmp is not None:
+                os.remove(tmp)
         except OSError:
             pass
         if isinstance(exc, (OSError, RuntimeError)) and not isinstance(exc, OutputError):
@@ -94,8 +98,18 @@ def _plain(x):
     if isinstance(x, np.generic):
         return x.item()
     if isinstance(x, np.ndarray):
-        return x.tolist()
+        return {"__ndarray__": x.tolist(), "dtype": str(x.dtype)}
     return str(x)
+
+
+def attr_value(value):
+    """An attribute as ``attrs.json`` holds it, back in the type NetCDF stores: arrays as arrays,
+    lists and tables as JSON text."""
+    if isinstance(value, dict) and "__ndarray__" in value:
+        return np.array(value["__ndarray__"], dtype=value.get("dtype", "float64"))
+    if isinstance(value, (dict, list)):
+        return json.dumps(value)
+    return value
 
 
 def read_json(path, default=None):
@@ -115,23 +129,29 @@ class TimeLog:
         self.dtype = np.dtype([(name, dt, tuple(shape)) for name, dt, shape in fields])
         write_json(os.path.join(parts, TIME_LAYOUT), [[n, str(np.dtype(d)), list(s)] for n, d, s in fields])
         self.path = os.path.join(parts, TIME_LOG)
-        self.fh = open(self.path, "ab")
+        self.fh = open(self.path, "ab", buffering=0)       # straight to the OS: nothing held back
         self.count = 0
 
     def append(self, row: dict) -> None:
         rec = np.zeros(1, self.dtype)
         for name in self.dtype.names:
             rec[name] = row.get(name, np.nan)
+        data = memoryview(rec.tobytes())
         try:
-            self.fh.write(rec.tobytes())
-            self.fh.flush()
+            while len(data):
+                n = self.fh.write(data)
+                if not n:
+                    raise OSError(errno.ENOSPC, "no byte written")
+                data = data[n:]
         except OSError as exc:
             raise OutputError(f"cannot write time sample {self.count} to {self.path}: {cause(exc, self.path)}") from exc
         self.count += 1
 
     def close(self):
-        if not self.fh.closed:
+        try:
             self.fh.close()
+        except OSError:
+            pass                    # a failed write was reported when it happened
 
 
 def read_time_log(parts: str):
@@ -151,15 +171,38 @@ def frames(parts: str) -> list:
 
 
 # --------------------------------------------------------------------------- consolidation
-def writer_alive(parts: str) -> bool:
-    info = read_json(os.path.join(parts, PID), {})
-    if info.get("host") != socket.gethostname() or "pid" not in info:
-        return False
+def hold_lock(parts: str, wait: bool = False):
+    """The exclusive lock of a parts folder (an open file holding an ``flock``), or None if
+    another process holds it. The writer holds it from its first part to its consolidation;
+    a reader takes it to recover a run whose writer is gone, so no two processes consolidate
+    one folder and a live run (on this host or any other sharing the folder) is never taken
+    for a killed one."""
+    import fcntl
+
     try:
-        os.kill(int(info["pid"]), 0)
-    except (OSError, ValueError):
-        return False
-    return True
+        fh = open(os.path.join(parts, LOCK), "a")
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+    except OSError:
+        fh.close()
+        return None
+    return fh
+
+
+def release(lock) -> None:
+    if lock is not None:
+        try:
+            lock.close()
+        except OSError:
+            pass
+
+
+def writer_alive(parts: str) -> bool:
+    lock = hold_lock(parts)
+    release(lock)
+    return lock is None
 
 
 def consolidate(parts: str, final: str, status: str | None = None, remove: bool = True) -> str:
@@ -205,7 +248,7 @@ def consolidate(parts: str, final: str, status: str | None = None, remove: bool 
                 with netCDF4.Dataset(ck) as src:
                     _copy_group(src.groups["checkpoint"], nc.createGroup("checkpoint"))
             for key, value in attrs.items():
-                nc.setncattr(key, value if not isinstance(value, (dict, list)) else json.dumps(value))
+                nc.setncattr(key, attr_value(value))
             if "phase_names" in attrs and "phase" in nc.variables:
                 names = json.loads(attrs["phase_names"])
                 nc.variables["phase"].setncattr("flag_values", np.arange(len(names), dtype=np.int32))
@@ -229,17 +272,24 @@ def _copy_group(src, dst) -> None:
 
 def recover(path: str) -> str:
     """A readable dataset for ``path`` whose run left only its parts: ``path`` itself when the
-    writer is gone (its status says it was killed unless it said more), else a temporary copy
-    (the run goes on writing)."""
+    writer is gone (its status says it was killed unless it said more), else a temporary copy,
+    removed when this process ends (the run goes on writing)."""
+    import atexit
+
     parts = folder(path)
-    attrs = read_json(os.path.join(parts, ATTRS), {})
-    status = attrs.get("run_status", "running")
-    records = read_time_log(parts)
-    last = int(records["step"][-1]) if records is not None and records.size else 0
-    if writer_alive(parts):
-        tmp = os.path.join(tempfile.mkdtemp(prefix="grainlab-view-"), os.path.basename(path))
-        return consolidate(parts, tmp, status=f"running (read at step {last} from its parts)", remove=False)
-    if status == "running":
-        status = (f"killed at step {last} (the process ended without closing the dataset; "
-                  "recovered from its parts: every completed frame and sample is kept)")
-    return consolidate(parts, path, status=status)
+    lock = hold_lock(parts)
+    try:
+        records = read_time_log(parts)
+        last = int(records["step"][-1]) if records is not None and records.size else 0
+        if lock is None:                              # its writer holds the folder: a view
+            view = tempfile.mkdtemp(prefix="grainlab-view-")
+            atexit.register(shutil.rmtree, view, True)
+            return consolidate(parts, os.path.join(view, os.path.basename(path)),
+                               status=f"running (read at step {last} from its parts)", remove=False)
+        status = read_json(os.path.join(parts, ATTRS), {}).get("run_status", "running")
+        if status == "running":
+            status = (f"killed at step {last} (the process ended without closing the dataset; "
+                      "recovered from its parts: every completed frame and sample is kept)")
+        return consolidate(parts, path, status=status)
+    finally:
+        release(lock)

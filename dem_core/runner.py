@@ -15,6 +15,28 @@ from tqdm.auto import tqdm
 
 
 
+#: a stop asked for by a signal (``grainlab.cli`` sets it from its SIGINT and SIGTERM handlers,
+#: which also raise at once): checked after every sample, because an exception a handler raises
+#: while Python runs a finaliser or a callback is printed and dropped, and the run would go on
+STOP = {"signal": None}
+
+
+def request_stop(signum) -> None:
+    STOP["signal"] = signum
+
+
+def _check_stop() -> None:
+    import signal
+
+    from .errors import Terminated
+
+    signum = STOP["signal"]
+    if signum is None:
+        return
+    STOP["signal"] = None
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
 def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None, frames=0,
               phase="run", stop=None, extra=None, progress=True, desc=None, max_duration=None,
               on_sample=None):
@@ -94,6 +116,7 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                     writer.frame(phase)
             if on_sample is not None:
                 on_sample(sim, ex)
+            _check_stop()
             now = _time.perf_counter()
             if progress and now - last_post > 1.0:
                 res, rel = sim.closure()

@@ -310,7 +310,7 @@ class Simulation:
                  skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
                  max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
                  coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
-                 energy_warning=None, max_initial_overlap=None):
+                 energy_warning=None, max_initial_overlap=None, check_state=True):
         from .contact.params import build_table
         from .integrate import check_courant, rayleigh_times
 
@@ -327,8 +327,9 @@ class Simulation:
             raise SceneError(f"particles.radius of particle {bad[0]} = {radius[bad[0]]!r}: must be positive [m]")
         from . import checks
 
-        checks.check_particles(position, radius, _positive("particles.max_initial_overlap",
-                                                           max_initial_overlap, checks.MAX_INITIAL_OVERLAP))
+        if check_state:       # False for a state the solver itself produced (a checkpoint)
+            checks.check_particles(position, radius, _positive("particles.max_initial_overlap",
+                                                               max_initial_overlap, checks.MAX_INITIAL_OVERLAP))
         self.materials = list(materials)
         names = [m.name for m in self.materials]
         if len(set(names)) != len(names):
@@ -554,6 +555,7 @@ class Simulation:
         self._suspect_ids = []
         wd.check_time_step(self, initial=True)
         self._update_limits()
+        wd.check_initial_speed(self)
         self.initial = self.energies()
 
     # ------------------------------------------------------------------ set-up
@@ -610,9 +612,10 @@ class Simulation:
         nb.build_wall_pairs(*args, wi, ww, False)
         whist = np.zeros((wcap, hw))
         wtouch = np.zeros(wcap, np.uint8)
-        if hw:
-            nb.transfer_wall_history(order, self.WP.wpair_i, self.WP.wpair_w, self.WP.hist,
-                                     self.WP.touch, int(self.WP.count[0]), wi, ww, whist, wtouch, mw)
+        # always: a wall contact's touch flag decides whether a sphere past the plane is still
+        # in contact (driven through it) or was never in front of it (see contact.model)
+        nb.transfer_wall_history(order, self.WP.wpair_i, self.WP.wpair_w, self.WP.hist,
+                                 self.WP.touch, int(self.WP.count[0]), wi, ww, whist, wtouch, mw)
         self.WP = WallPairs(wpair_i=wi, wpair_w=ww, count=np.array([mw], np.int64), hist=whist,
                             touch=wtouch, rec=np.zeros((wcap, N_REC)))
         # balance chunks by work: pairs + wall pairs + 1 per particle

@@ -729,6 +729,11 @@ def closure_convergence(scene="pour", courants=(0.1, 0.05, 0.025), overrides=(),
 
     from .scene import Scene
 
+    from .errors import UsageError
+
+    if any(o.split("=", 1)[0].strip() == "simulation.courant" for o in overrides):
+        raise UsageError("--set simulation.courant: the closure study sets the Courant number itself "
+                         f"({', '.join(f'{c:g}' for c in courants)})")
     path = scene
     if not os.path.exists(path):
         path = os.path.join(os.path.dirname(__file__), "scenes", f"{scene}.toml")
@@ -746,11 +751,16 @@ def closure_convergence(scene="pour", courants=(0.1, 0.05, 0.025), overrides=(),
             residual, _ = sim.closure(e)
             worst = max(worst, abs(residual))
         diss = sum(e[t] - sim.initial[t] for t in e if t.startswith("dissipated"))
+        if not diss > 0:
+            raise UsageError(f"--closure {scene}: the scene dissipates no energy, so its closure residual "
+                             "has no measure here; use a scene with damping or friction")
         rows.append({"courant": C, "dt": sim.dt, "steps": sim.step, "residual": residual,
                      "dissipation": diss, "residual_over_dissipation": abs(residual) / diss,
                      "max_residual_over_dissipation": worst / diss, "seconds": time.perf_counter() - t0})
     for a, b in zip(rows[:-1], rows[1:]):
-        b["order"] = math.log(abs(a["residual"]) / abs(b["residual"])) / math.log(a["courant"] / b["courant"])
+        ok = a["residual"] != 0 and b["residual"] != 0
+        b["order"] = (math.log(abs(a["residual"]) / abs(b["residual"])) / math.log(a["courant"] / b["courant"])
+                      if ok else math.nan)
     if out is not None:
         print(f"closure residual of scene '{scene}' against the Courant number (R = W_b - dE - D - X at "
               "the end of the run; D = cumulative dissipation)", file=out)

@@ -21,12 +21,13 @@ compiled step loop already keeps; nothing adds work to the step loop but one run
   the energy exchanged the run warns, naming the fastest particle and the contacts involved;
   above ``max_energy_growth`` (10 %) it stops. A closure residual that says the integrator
   lost more than ``energy_warning`` warns too.
-* **Leaving the scene.** Every scene with walls is checked at each sample: a centre behind a
-  wall's plane over its face, or outside the box the walls close (axes with walls facing both
-  ways), stops the run naming the particle and the wall. (A sphere over a face is pushed back
-  from any depth, see ``contact.geometry``; this catches one that crossed a wall within one
-  step.) A particle that moves more than ``STEP_TRAVEL`` of the smallest radius in one step is
-  stopped before it can do so.
+* **Leaving the scene.** Every scene with walls is checked at each sample: a centre outside
+  the box the walls close (axes with walls facing both ways) stops the run naming the
+  particle. A contact driven across a wall's plane goes on with an overlap past the radius,
+  which the watchdog stops (``contact.geometry``), and a particle that would move more than
+  ``STEP_TRAVEL`` of the smallest radius in one step is stopped before it moves, so no sphere
+  crosses a wall unseen. Before the run, centres outside that box and spheres that straddle a
+  one-sided wall from behind are refused.
 """
 from __future__ import annotations
 
@@ -94,7 +95,8 @@ def check_time_step(sim, initial: bool = False) -> None:
     diag[:, D_APPROACH] = 0.0
     sim.max_approach_speed = measured
     sim.run_max_approach_speed = max(sim.run_max_approach_speed, measured)
-    sim.steps_per_contact = contact_time(sim, measured) / sim.dt
+    dt_used = sim.dt                    # the dt of the steps since the last sample
+    sim.steps_per_contact = contact_time(sim, measured) / dt_used
     bound = speed_bound(sim)
     if sim.auto_courant:
         # a contact that began at speed v lasts t_c(v): until then dt stays short enough for it
@@ -107,17 +109,19 @@ def check_time_step(sim, initial: bool = False) -> None:
         dt = auto_dt(sim, speed)
         if abs(dt / sim.dt - 1.0) > 0.02:
             sim.set_time_step(dt=dt, auto=True)
-        return
+        if initial or sim.steps_per_contact >= sim.min_steps_per_contact * (1.0 - 1e-9):
+            return
+        # the speeds rose faster between two samples than the rule could follow: say so
     speed = bound if initial else measured
-    steps = contact_time(sim, speed) / sim.dt
-    if steps >= sim.min_steps_per_contact:
+    steps = contact_time(sim, speed) / dt_used
+    if steps >= sim.min_steps_per_contact * (1.0 - 1e-9):
         return
-    need = contact_time(sim, speed) / sim.min_steps_per_contact / sim.rayleigh_time
+    need = math.floor(contact_time(sim, speed) / sim.min_steps_per_contact / sim.rayleigh_time * 1e3) / 1e3
     when = (f"the initial speeds let contacts form at up to {speed:.3g} m/s" if initial else
             f"contacts formed at up to {speed:.3g} m/s (by step {sim.step}, t = {sim.time:.4g} s)")
     sim.warn("steps_per_contact",
              f"{when}: such a contact lasts {contact_time(sim, speed):.3g} s, only {steps:.1f} "
-             f"steps of dt = {sim.dt:.3g} s (C = {sim.courant:.3g}); at least "
+             f"steps of dt = {dt_used:.3g} s (C = {dt_used / sim.rayleigh_time:.3g}); at least "
              f"{sim.min_steps_per_contact:g} are needed (30 keep a restitution of 0.2 within 1 %): set simulation.courant "
              f"<= {need:.3g} or simulation.courant = \"auto\"", worse_than=steps)
 
@@ -132,7 +136,9 @@ def check_energy(sim) -> None:
     e = sim.energies()
     residual, _rel = sim.closure(e)
     i = sim.initial
-    created = -(residual + sum(e[k] - i[k] for k in MODEL))
+    # energy created by the model term (a spring that gave back more than it took) or by the
+    # integrator: a positive X_t must not hide a negative R of the same size
+    created = max(-(residual + sum(e[k] - i[k] for k in MODEL)), -residual)
     scale = energy_scale(e, i)
     ratio = created / scale
     if residual > sim.energy_warning * scale:
@@ -185,45 +191,64 @@ def _who(sim, i, j) -> str:
 
 
 # --------------------------------------------------------------------------- leaving the scene
-def closed_box(sim) -> tuple:
+def closed_box(sim, margin=None) -> tuple:
     """Lower and upper bounds of the box the walls close now, per axis (+-inf where open):
-    axis k is closed when walls face +e_k and -e_k; margin 2 R_max + skin."""
+    axis k is closed when walls face +e_k and -e_k; ``margin`` (default 2 R_max + skin) past
+    the outermost of them."""
     W = sim.W
     lo = np.full(3, -np.inf)
     hi = np.full(3, np.inf)
-    margin = 2.0 * float(sim.P.radius.max()) + sim.skin
+    if margin is None:
+        margin = 2.0 * float(sim.P.radius.max()) + sim.skin
     for k in range(3):
         up = W.normal[:, k] > 0.999
         down = W.normal[:, k] < -0.999
-        if up.any() and down.any():
+        # walls facing in (+e_k below, -e_k above) close the axis; a plate of two walls back
+        # to back, or walls facing out, close nothing
+        if up.any() and down.any() and W.center[down, k].max() > W.center[up, k].min():
             lo[k] = W.center[up, k].min() - margin
             hi[k] = W.center[down, k].max() + margin
     return lo, hi
 
 
-def check_inside(sim, during_run: bool = True) -> None:
-    """Stop (or refuse, before the run) a particle behind a wall over its face, or outside the
-    box the walls close or the scene's own domain."""
-    from .errors import SceneError
-
+def _straddlers(sim):
+    """(particle, wall, depth) of the first sphere that straddles a wall's face from behind
+    (its centre behind the plane by less than its radius, over the face) with no wall facing it
+    there (a plate of two walls back to back faces it from the other side), or None."""
     P, W = sim.P, sim.W
-    err = SimulationError if during_run else SceneError
-    when = f" at step {sim.step} (t = {sim.time:.6g} s)" if during_run else ""
     for w in range(W.center.shape[0]):
         r = P.position - W.center[w]
         h = r @ W.normal[w]
-        inside = (np.abs(r @ W.axis1[w]) <= W.half[w, 0]) & (np.abs(r @ W.axis2[w]) <= W.half[w, 1])
-        behind = inside & (h < 0.0)
-        if np.any(behind):
-            i = int(np.flatnonzero(behind)[0])
-            pid = int(P.pid[i])
-            why = (f"it passed through the wall (moving {np.linalg.norm(P.velocity[i]):.3g} m/s, "
-                   f"{np.linalg.norm(P.velocity[i]) * sim.dt / P.radius[i]:.3g} radii per step)"
-                   if during_run else "outside the box")
-            msg = (f"particle {pid} at {P.position[i].tolist()} lies {-h[i]:.3g} m behind wall "
-                   f"'{sim.walls[w].name}'{when}: {why}")
-            raise err(msg, step=sim.step, particles=[pid]) if during_run else err(msg)
-    boxes = [("the box its walls close", *closed_box(sim))]
+        over = (np.abs(r @ W.axis1[w]) <= W.half[w, 0]) & (np.abs(r @ W.axis2[w]) <= W.half[w, 1])
+        for i in np.flatnonzero(over & (h < 0.0) & (h > -P.radius)):
+            faced = False
+            for v in range(W.center.shape[0]):
+                rv = P.position[i] - W.center[v]
+                if (v != w and W.normal[v] @ W.normal[w] < -0.999 and abs(rv @ W.normal[v] + h[i]) < 1e-12 * (1 + abs(h[i]))
+                        and abs(rv @ W.axis1[v]) <= W.half[v, 0] and abs(rv @ W.axis2[v]) <= W.half[v, 1]):
+                    faced = True
+            if not faced:
+                return int(i), w, float(-h[i])
+    return None
+
+
+def check_inside(sim, during_run: bool = True) -> None:
+    """Stop a particle that left the box the walls close (or the scene's own domain); before
+    the run, also refuse centres outside that box and spheres that straddle a one-sided wall
+    from behind (the wall would let them through)."""
+    from .errors import SceneError
+
+    P = sim.P
+    err = SimulationError if during_run else SceneError
+    when = f" at step {sim.step} (t = {sim.time:.6g} s)" if during_run else ""
+    if not during_run:
+        hit = _straddlers(sim)
+        if hit is not None:
+            i, w, depth = hit
+            raise SceneError(f"particle {int(P.pid[i])} at {P.position[i].tolist()} lies {depth:.3g} m behind "
+                             f"wall '{sim.walls[w].name}' and straddles it: walls are one-sided, it would pass "
+                             "through; place it in front of the wall (or wholly behind it)")
+    boxes = [("the box its walls close", *closed_box(sim, None if during_run else 0.0))]
     if sim.domain is not None:
         boxes.append(("the domain", *sim.domain))
     for label, lo, hi in boxes:
@@ -232,9 +257,24 @@ def check_inside(sim, during_run: bool = True) -> None:
             idx = np.flatnonzero(out)
             ids = [int(P.pid[i]) for i in idx[:10]]
             bounds = f"{np.round(lo, 9).tolist()} .. {np.round(hi, 9).tolist()}"
-            msg = (f"{idx.size} particle(s) left {label} ({bounds}){when}: particle ids {ids}; first "
-                   f"at {P.position[idx[0]].tolist()}")
+            msg = (f"{idx.size} particle(s) {'left' if during_run else 'lie outside'} {label} ({bounds}){when}: "
+                   f"particle ids {ids}; first at {P.position[idx[0]].tolist()}")
             raise err(msg, step=sim.step, particles=ids) if during_run else err(msg)
+
+
+def check_initial_speed(sim) -> None:
+    """A particle that would move more than ``STEP_TRAVEL`` smallest radii in the first step is
+    refused before it moves (the watchdog checks every later step)."""
+    from .errors import SceneError
+
+    v = np.sqrt((sim.P.velocity ** 2).sum(axis=1))
+    if v.size and not float(v.max()) <= step_speed_limit(sim):
+        k = int(np.nanargmax(np.where(np.isfinite(v), v, np.inf)))
+        rmin = float(sim.P.radius.min())
+        raise SceneError(f"particles.velocity of particle {int(sim.P.pid[k])} = {v[k]:.3g} m/s: "
+                         f"{v[k] * sim.dt / rmin:.3g} of the smallest radius per step of {sim.dt:.3g} s (at "
+                         f"most {STEP_TRAVEL:g}): it could cross a wall or a neighbour unseen; set "
+                         f"simulation.courant <= {STEP_TRAVEL * rmin / v[k] / sim.rayleigh_time:.3g} or \"auto\"")
 
 
 def step_speed_limit(sim) -> float:
@@ -271,9 +311,9 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
         e_eff = float(sim.table[P.material[i], W.material[w], P_E])
         behind = (f"its centre is {-h:.3g} m behind the wall's plane, being driven through the "
                   "wall;" if h < 0 else "")
-    # the speed the pair met at: at most the fastest approach of any contact so far in the run
-    # (the running maximum of D_APPROACH), at least the pair's own approach now
-    speed = max(-vn, sim.run_max_approach_speed, float(sim.K.diag[:, D_APPROACH].max()))
+    # the speed the pair met at: at most the fastest approach of any contact since the last
+    # sample (the running maximum of D_APPROACH), at least the pair's own approach now
+    speed = max(-vn, float(sim.K.diag[:, D_APPROACH].max()))
     limit = sim.limits[0]
     where = behind + " " if behind else ""
     if not speed > 0.0:
@@ -283,16 +323,16 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
     steps = imp.contact_time / sim.dt
     if ratio_hertz > limit:
         more = ("" if limit >= 1.0 else ", or raise watchdog.max_overlap_ratio (at most 1)")
-        return (f" {where}a genuine Hertz overlap: at {speed:.3g} m/s (the fastest approach so far) "
+        return (f" {where}a genuine Hertz overlap: at {speed:.3g} m/s (the fastest approach since the last sample) "
                 f"this contact (E* = {e_eff:.3g} Pa) overlaps {ratio_hertz:.3g} of the radius, beyond "
                 f"the limit {limit:.3g}, whatever the time step: use a stiffer material or a lower "
                 f"speed{more}")
     if steps < sim.min_steps_per_contact:
         need = imp.contact_time / sim.min_steps_per_contact / sim.rayleigh_time
         return (f" {where}the time step is too coarse for this impact: at {speed:.3g} m/s (the fastest "
-                f"approach so far) the contact lasts {steps:.1f} steps of {sim.dt:.3g} s and Hertz "
+                f"approach since the last sample) the contact lasts {steps:.1f} steps of {sim.dt:.3g} s and Hertz "
                 f"allows only {ratio_hertz:.3g} R; set simulation.courant <= {need:.3g} or \"auto\"")
-    return (f" {where}not an impact (the fastest approach so far, {speed:.3g} m/s, gives a Hertz "
+    return (f" {where}not an impact (the fastest approach since the last sample, {speed:.3g} m/s, gives a Hertz "
             f"overlap of {ratio_hertz:.3g} R in {steps:.0f} steps): a sustained load drives it, for "
             "example a sphere pinched between walls, a wall pressing faster than the sample can "
             f"respond, or a step too long for the stiffness of a dense packing under load (C = "

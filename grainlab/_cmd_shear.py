@@ -35,6 +35,9 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
         return 0, run_scene_file(path, output, overrides=overrides, threads=threads, progress=progress,
                                  from_checkpoint=from_checkpoint)
     except SceneError as exc:
+        if getattr(exc, "during_run", False):      # raised by a phase of a run already going
+            print(f"{prog}: stopped: {exc}\n(the dataset written so far is in {output})", file=sys.stderr)
+            return 3, None
         print(f"{prog}: invalid scene: {exc}", file=sys.stderr)
         return 2, None
     except DatasetError as exc:

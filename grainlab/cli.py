@@ -108,15 +108,23 @@ def run_command(args) -> int:
     from dem_core.errors import (DatasetError, OutputError, SceneError, SimulationError, Terminated,
                                  UsageError)
 
+    from dem_core.runner import STOP, request_stop
+
     prog = f"grainlab {args.command}"
 
-    def on_sigterm(signum, frame):
-        raise Terminated()
+    def on_signal(signum, frame):
+        request_stop(signum)         # a run also stops at its next sample, should this be lost
+        raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    STOP["signal"] = None
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)
+                if signal.getsignal(sig) is not signal.SIG_IGN}
     try:
         return args.func(args)
     except SceneError as exc:
+        if getattr(exc, "during_run", False):      # raised by a phase of a run already going
+            print(f"{prog}: stopped: {exc}", file=sys.stderr)
+            return 3
         print(f"{prog}: invalid scene: {exc}", file=sys.stderr)
         return 2
     except (DatasetError, UsageError) as exc:
@@ -140,7 +148,8 @@ def run_command(args) -> int:
               "please report it with the traceback above", file=sys.stderr)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _show_warnings_plainly():

@@ -53,10 +53,17 @@ COMPARED = ("time", "step", "energy_kinetic_translational", "energy_elastic_norm
 FRAME_VARS = ("frame_time", "position", "velocity", "contact_count")
 
 
+def _default_signals():
+    # a child inherits ignored signals (a background job ignores SIGINT): start it as a user's
+    # shell would, with SIGINT and SIGTERM at their defaults
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def grainlab(args, **kw):
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     return subprocess.Popen([sys.executable, "-m", "grainlab", *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals, **kw)
 
 
 def reference(folder) -> str:
@@ -80,12 +87,22 @@ def trial(folder, scene, sig, rng, k) -> tuple:
     out = os.path.join(folder, f"trial-{sig.name}-{k}.nc")
     p = grainlab(["run", scene, "-o", out, "-q"])
     log = out + ".parts/time.bin"
+    layout = out + ".parts/time.json"
+    # the signal goes at a random sample of the 400, so that it always lands mid-run
+    target = rng.randint(3, 380)
     t0 = time.time()
-    while not (os.path.exists(log) and os.path.getsize(log) > 0):
+    size = None
+    while True:
+        if size is None and os.path.exists(layout):
+            from dem_core.parts import read_time_log
+
+            size = read_time_log(out + ".parts").dtype.itemsize
+        if size and os.path.exists(log) and os.path.getsize(log) >= target * size:
+            break
         if p.poll() is not None or time.time() - t0 > 300:
-            return False, f"the run ended before it wrote a sample ({p.poll()})"
-        time.sleep(0.02)
-    time.sleep(rng.uniform(0.0, 2.0))
+            return False, f"the run ended before sample {target} ({p.poll()})"
+        time.sleep(0.005)
+    time.sleep(rng.uniform(0.0, 0.01))
     p.send_signal(sig)
     try:
         _, err = p.communicate(timeout=120)
@@ -122,7 +139,8 @@ def trial(folder, scene, sig, rng, k) -> tuple:
     if m < due:
         return False, f"{due - m} frame(s) before the last sample (step {last}) are missing"
     if finished:
-        return True, "finished before the signal (not counted as an interruption)"
+        return True, (f"finished before the signal (not counted as an interruption; sent at sample {target}, "
+                      f"exit status {p.returncode})")
     return True, f"{n} samples, {m} frames, status {ds.attrs['run_status'][:40]}"
 
 

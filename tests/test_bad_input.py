@@ -62,6 +62,7 @@ def files(tmp_path_factory):
     state("overlapping.csv", [(0.003, 0.003, 0.003), (0.0048, 0.003, 0.003)])     # 10 % of R
     state("behind_wall.csv", [(0.003, 0.003, 0.003), (0.005, 0.005, -0.002)])
     state("beyond_corner.csv", [(0.003, 0.003, 0.003), (-0.02, -0.02, -0.02)])
+    state("straddling.csv", [(0.003, 0.003, 0.003), (0.005, 0.005, -0.0005)])
     state("bad_number.csv", [(0.003, "abc", 0.003)])
     (d / "no_z.csv").write_text("# radius 0.001\nx,y\n0.003,0.003\n")
     with netCDF4.Dataset(d / "foreign.nc", "w") as nc:
@@ -150,9 +151,11 @@ ROWS = [
     ("overlapping particles", ["run", "{d}/state.toml", "-o", "{d}/x.nc", "--set", "particles.file='overlapping.csv'"],
      2, "overlap by 0.2"),
     ("particle behind a wall", ["run", "{d}/state.toml", "-o", "{d}/x.nc", "--set", "particles.file='behind_wall.csv'"],
-     2, "behind wall 'z-'"),
+     2, "lie outside the box its walls close"),
+    ("particle straddling a wall", ["run", "{d}/state.toml", "-o", "{d}/x.nc", "--set", "particles.file='straddling.csv'"],
+     2, "behind wall 'z-' and straddles it"),
     ("particle outside the box", ["run", "{d}/state.toml", "-o", "{d}/x.nc",
-                                  "--set", "particles.file='beyond_corner.csv'"], 2, "left the box its walls close"),
+                                  "--set", "particles.file='beyond_corner.csv'"], 2, "lie outside the box its walls close"),
     ("bad number in state", ["run", "{d}/state.toml", "-o", "{d}/x.nc", "--set", "particles.file='bad_number.csv'"],
      2, "bad number"),
     ("missing state file", ["run", "{d}/state.toml", "-o", "{d}/x.nc", "--set", "particles.file='nosuch.csv'"], 2,
@@ -320,8 +323,12 @@ def test_report_and_vtk_work_on_what_stopped_runs_leave(files, tmp_path, capsys)
         sim.advance(3, record=True)
         w.sample("run")
         w.frame("run")
+    # while the writer holds its folder, a reader gets a copy and leaves the folder alone
+    view = open_run(path)
+    assert view.attrs["run_status"].startswith("running (read at step 6") and view.sizes["frame"] == 2
+    assert os.path.isdir(P.folder(path)) and not os.path.exists(path)
     w.log.close()
-    P.write_json(os.path.join(P.folder(path), P.PID), {"pid": 2 ** 22 + 12345, "host": "nowhere"})
+    P.release(w._lock)                       # the writer is gone, as a killed process is
     assert not os.path.exists(path)
     assert main(["vtk", path, "-o", str(tmp_path / "v")]) == 0
     ds = open_run(path)

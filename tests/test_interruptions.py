@@ -3,7 +3,6 @@ random instant of a running ``grainlab run`` (one trial each here; ``python
 tests/interrupt_trials.py --trials 20`` runs more), and a disk that fills up mid-run."""
 import errno
 import os
-import signal
 
 import pytest
 
@@ -11,8 +10,9 @@ import interrupt_trials as T
 
 
 def test_a_signal_at_a_random_instant_leaves_every_completed_sample_and_frame(tmp_path):
-    counts = T.run_trials(str(tmp_path), 1, seed=7, log=lambda *a: None)
+    counts = T.run_trials(str(tmp_path), 1, seed=7, log=print)     # shown if the test fails
     assert all(c["passed"] == c["trials"] for c in counts.values()), counts
+    assert all(c["finished_first"] == 0 for c in counts.values()), counts      # every one interrupted
 
 
 def test_a_full_disk_stops_the_run_with_the_cause_and_keeps_what_was_written(tmp_path, monkeypatch):
@@ -50,20 +50,31 @@ def test_a_full_disk_stops_the_run_with_the_cause_and_keeps_what_was_written(tmp
     assert ds.attrs["run_status"].startswith("failed: OutputError: cannot write") and "disk is full" in ds.attrs["run_status"]
 
 
-def test_the_command_line_says_the_disk_is_full_in_one_line(tmp_path, monkeypatch, capsys):
+def test_a_full_disk_under_the_time_log_stops_the_run_cleanly(tmp_path, monkeypatch, capsys):
+    """The samples' log on a device that is full (/dev/full answers every write with ENOSPC)
+    after 20 samples: one line from the command line (exit 3), and a dataset with those
+    samples whose status says why."""
     from dem_core import parts as P
-    from dem_core.errors import OutputError
+    from dem_core.output import open_run
     from grainlab.cli import main
 
-    def full(path, write, sync=False):
-        raise OutputError(f"cannot write {path}: the disk is full (0 bytes free in {os.path.dirname(path)})")
+    class FullAfter(P.TimeLog):
+        def append(self, row):
+            if self.count == 20:
+                self.fh.close()
+                self.fh = open("/dev/full", "ab", buffering=0)
+            super().append(row)
 
-    monkeypatch.setattr(P, "atomic", full)
+    monkeypatch.setattr(P, "TimeLog", FullAfter)
     scene = str(tmp_path / "trial.toml")
     with open(scene, "w") as fh:
-        fh.write(T.SCENE)
-    rc = main(["run", scene, "-o", str(tmp_path / "x.nc"), "-q"])
+        fh.write(T.SCENE.replace("duration = 0.05", "duration = 0.01"))
+    path = str(tmp_path / "x.nc")
+    rc = main(["run", scene, "-o", path, "-q"])
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.startswith("grainlab run:")]
-    assert rc == 2 and len(lines) == 1 and "the disk is full" in lines[0] and "Traceback" not in err
-    assert signal.getsignal(signal.SIGTERM) is not None
+    assert rc == 3 and "Traceback" not in err
+    assert len(lines) == 1 and "time sample 20" in lines[0] and "the disk is full" in lines[0]
+    ds = open_run(path)
+    assert ds.sizes["time"] == 20 and "the disk is full" in ds.attrs["run_status"]
+    assert ds.attrs["gravity"].tolist() == [0.0, 0.0, -9.81]       # attributes keep their type

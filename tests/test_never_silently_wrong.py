@@ -58,9 +58,20 @@ def test_every_ledger_term_and_rebound_converges_at_second_order():
     assert len(ordered) == len(R.CASES) * (len(R.REBOUND) + len(R.LEDGER)) - (len(R.CASES) - 1)
     low = [(r["case"], r["quantity"], round(r["order"], 3)) for r in ordered if r["order"] < LEDGER_ORDER]
     assert not low, f"below order {LEDGER_ORDER}: {low}"
-    # and the errors are small where it matters: 50 steps per contact
+    # and not only as a fit dominated by the coarse steps: the finest pair is second order too
+    # (measured 1.98-2.32; a term whose slip phase spans few steps shows 1.6 there)
+    fine = [(r["case"], r["quantity"], round(r["pairwise"][-1], 3)) for r in ordered if r["pairwise"][-1] < 1.8]
+    assert not fine, f"finest-pair order below 1.8: {fine}"
+    # and the errors are small already at C = 0.1 (about 50 steps per contact): ledger terms
+    # within 1e-3 of the impact energy (measured: at most 2.7e-4), e_n and e_t within 0.5 %
+    # (1.8e-3), the spin R w' within 0.5 % of the incident tangential speed (in the stick case
+    # the rebound spin is only 5 % of it, so its relative error is large: 4.6 %)
+    cases = {c.name: c for c in R.CASES}
     for r in ordered:
-        assert r["errors"][0] < (5e-2 if r["quantity"] == "spin" else 2e-3), (r["case"], r["quantity"])
+        err = r["errors"][0]
+        if r["quantity"] == "spin":
+            err *= abs(r["reference"]) / (3.9 * math.sin(math.radians(cases[r["case"]].angle)))
+        assert err < (1e-3 if r["quantity"] in R.LEDGER else 5e-3), (r["case"], r["quantity"], err)
 
 
 def test_reference_conserves_energy_and_knows_its_regimes():
@@ -185,48 +196,79 @@ def test_a_settled_run_does_not_warn():
 
 
 # ------------------------------------------------------------------ 4. no tunnelling
-@pytest.mark.parametrize("courant", [0.5, 0.05])
-def test_fast_soft_sphere_never_ends_behind_the_wall(courant):
-    """50 m/s at G = 1 MPa: at C = 0.5 a step moves it four radii (stopped before the step); at
-    C = 0.05 its Hertz overlap would be 2.4 radii (stopped, and told that no time step helps)."""
-    sim = wall_impact(SOFT, 50.0, courant=courant)
+def test_fast_soft_sphere_never_ends_behind_the_wall():
+    """50 m/s at G = 1 MPa: at C = 0.5 a step would move it four radii (refused before it
+    moves); at C = 0.05 its Hertz overlap would be 2.4 radii (stopped, and told that no time
+    step helps), in front of the wall."""
+    from dem_core import SceneError
+
+    with pytest.raises(SceneError, match=r"50 m/s: 4.28 of the smallest radius per step of .*simulation.courant <="):
+        wall_impact(SOFT, 50.0, courant=0.5)
+    sim = wall_impact(SOFT, 50.0, courant=0.05)
     with pytest.raises(SimulationError) as err:
         run_to_rebound(sim)
     msg = str(err.value)
-    if courant == 0.5:
-        assert "velocity runaway" in msg and "radius per step" in msg
-    else:
-        assert "overlap runaway" in msg and "genuine Hertz overlap" in msg and "stiffer material" in msg
+    assert "overlap runaway" in msg and "genuine Hertz overlap" in msg and "stiffer material" in msg
     assert sim.state_by_id()["position"][0, 2] > 0.0          # in front of the wall when stopped
 
 
 def test_a_sphere_driven_past_the_plane_is_still_pushed_back():
-    """Over a wall's face the overlap is R - h for any depth: a sphere set 0.3 R behind the plane
-    (overlap 1.3 R) stops the run at once with the cause, instead of passing through unseen."""
-    sim = wall_impact(STEEL, 0.0, courant=0.1, max_overlap_ratio=1.0)
-    sim.P.position[0, 2] = -0.3e-3
-    sim.refresh()
-    assert sim.energies()["wall_contacts"] == 1 and sim.energies()["max_overlap_ratio"] == pytest.approx(1.3)
-    with pytest.raises(SimulationError, match="overlap runaway .* behind the wall's plane"):
+    """A contact driven across a wall's plane goes on (overlap R - h > R): a touching sphere set
+    0.3 R behind the plane, as one step too many would take it, stops the run at once with the
+    cause, instead of passing through unseen."""
+    sim = Simulation(position=[[0.0, 0.0, 0.99e-3]], radius=1e-3, particle_material="steel",     # touching
+                     materials=[STEEL, scenes.RIGID_WALL], walls=[scenes.floor_wall()], gravity=(0, 0, 0),
+                     courant=0.1, max_overlap_ratio=1.0)
+    sim.advance(1)
+    assert sim.energies()["wall_contacts"] == 1
+    sim.P.position[0, 2] = -0.3e-3                # driven 0.3 R past the plane
+    with pytest.raises(SimulationError, match="overlap runaway .* by 1.3 of the smaller radius .* behind the wall's plane"):
         sim.advance(1)
+
+
+def test_walls_are_one_sided_a_sphere_passes_under_a_shelf():
+    """A shelf facing up, 5 mm over a floor: a sphere rolling on the floor passes under it,
+    behind its face, with no contact (walls block only what comes at them from the front)."""
+    from dem_core import Wall
+
+    floor = Wall("floor", (0.0, 0.0, 0.0), (0, 0, 1), (1, 0, 0), (0.05, 0.05), "rigid_wall")
+    shelf = Wall("shelf", (0.02, 0.0, 0.0025), (0, 0, 1), (1, 0, 0), (0.01, 0.05), "rigid_wall")
+    sim = Simulation(position=[[0.0, 0.0, 0.001 - 1e-7]], radius=1e-3, particle_material="steel",
+                     materials=[STEEL, scenes.RIGID_WALL], walls=[floor, shelf],
+                     velocity=[[1.0, 0.0, 0.0]], gravity=(0, 0, 0), courant=0.2)
+    seen = 0
+    while sim.state_by_id()["position"][0, 0] < 0.04:
+        sim.advance(50)
+        seen = max(seen, int(sim.W.contacts[1]))
+    assert seen == 0 and sim.energies()["max_overlap_ratio"] < 1e-3
 
 
 def test_a_sphere_that_crossed_a_wall_unseen_stops_the_run():
-    """The per-sample scene check: behind a wall over its face, or outside the box the walls
-    close, names the particle and the wall."""
+    """The per-sample scene check: a centre outside the box the walls close names the particle
+    (here set there by hand: in a run the travel guard stops a sphere before it can jump so far)."""
     lo, hi = np.zeros(3), np.full(3, 0.01)
     pos = [[0.005, 0.005, 0.005], [0.003, 0.003, 0.003]]
-    sim = Simulation(position=pos, radius=1e-3, particle_material="steel", materials=[STEEL, scenes.RIGID_WALL],
-                     walls=box_walls(lo, hi, scenes.RIGID_WALL.name), gravity=(0, 0, 0), courant=0.1)
-    sim.P.position[sim.P.pid == 1] = [0.003, 0.003, -0.002]        # jumped through the floor
-    sim._rebuild()
-    with pytest.raises(SimulationError, match=r"particle 1 .* behind wall 'z-'|overlap runaway"):
-        sim.advance(1)
-    sim2 = Simulation(position=pos, radius=1e-3, particle_material="steel", materials=[STEEL, scenes.RIGID_WALL],
-                      walls=box_walls(lo, hi, scenes.RIGID_WALL.name), gravity=(0, 0, 0), courant=0.1)
-    sim2.P.position[sim2.P.pid == 1] = [-0.01, -0.01, -0.01]     # beyond a corner: over no face
-    with pytest.raises(SimulationError, match=r"left the box its walls close .* particle ids \[1\]"):
-        sim2.advance(1)
+    for where in ([0.003, 0.003, -0.01], [-0.01, -0.01, -0.01]):      # through the floor, past a corner
+        sim = Simulation(position=pos, radius=1e-3, particle_material="steel", materials=[STEEL, scenes.RIGID_WALL],
+                         walls=box_walls(lo, hi, scenes.RIGID_WALL.name), gravity=(0, 0, 0), courant=0.1)
+        sim.P.position[sim.P.pid == 1] = where
+        with pytest.raises(SimulationError, match=r"left the box its walls close .* particle ids \[1\]"):
+            sim.advance(1)
+
+
+def test_a_state_straddling_a_wall_from_behind_is_refused():
+    from dem_core import SceneError, Wall
+
+    floor = Wall("floor", (0.0, 0.0, 0.0), (0, 0, 1), (1, 0, 0), (0.05, 0.05), "rigid_wall")
+    with pytest.raises(SceneError, match="behind wall 'floor' and straddles it"):
+        Simulation(position=[[0.0, 0.0, -0.0005]], radius=1e-3, particle_material="steel",
+                   materials=[STEEL, scenes.RIGID_WALL], walls=[floor], gravity=(0, 0, 0))
+    # wholly behind a one-sided wall is allowed; a plate of two walls back to back faces both ways
+    Simulation(position=[[0.0, 0.0, -0.0015]], radius=1e-3, particle_material="steel",
+               materials=[STEEL, scenes.RIGID_WALL], walls=[floor], gravity=(0, 0, 0))
+    under = Wall("under", (0.0, 0.0, 0.0), (0, 0, -1), (1, 0, 0), (0.05, 0.05), "rigid_wall")
+    Simulation(position=[[0.0, 0.0, 0.00099]], radius=1e-3, particle_material="steel",
+               materials=[STEEL, scenes.RIGID_WALL], walls=[floor, under], gravity=(0, 0, 0))
 
 
 # ------------------------------------------------------------------ 5. friction bounded by Coulomb

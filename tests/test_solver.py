@@ -113,7 +113,7 @@ def test_bad_input_is_named():
                    materials=[Material("g", 2500, 1e9, 0.7)])
     with pytest.raises(SceneError, match="stability limit"):
         Simulation(position=pos, radius=1e-3, particle_material="glass", materials=[GLASS], courant=1.5)
-    with pytest.raises(SceneError, match="particle 1 .* behind wall"):
+    with pytest.raises(SceneError, match=r"lie outside the box its walls close .* particle ids \[1\]"):
         walls = box_walls([0, -0.01, 0], [0.002, 0.01, 0.01], "steel")
         Simulation(position=pos, radius=1e-3, particle_material="glass", materials=[GLASS, STEEL], walls=walls)
     with pytest.raises(SceneError, match="position of particle 0 is not finite"):

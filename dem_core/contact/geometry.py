@@ -2,12 +2,12 @@
 
 A sphere over the face of a wall (its centre projects inside the rectangle) touches the face:
 the overlap is R - h with h the signed distance of the centre from the plane (positive on the
-sample side) and the normal is the wall's. This holds behind the plane too (h < 0, overlap
-> R): a sphere whose centre has been driven across the plane is still pushed back out, and its
-overlap ratio above 1 stops the run (the watchdog), so a sphere can never pass through a wall
-unnoticed. A sphere beside the face touches the nearest point of the rim, from the sample side
-only (h > 0): the rims close the openings of a shear box, and a sphere behind a wall and
-outside its face is simply outside the scene.
+sample side) and the normal is the wall's. Walls are one-sided: a contact starts only with the
+centre in front of the plane (h > 0), so a sphere behind a shelf or a baffle passes under it;
+but a contact that is driven across the plane goes on (``contact.model`` keeps the touch flag),
+with an overlap past the radius that stops the run (the watchdog), so a sphere never passes
+through a wall unnoticed. A sphere beside the face touches the nearest point of the rim, from
+the sample side only: the rims close the openings of a shear box.
 """
 import math
 
@@ -57,12 +57,13 @@ def wall_overlap(px, py, pz, center, axis1, axis2, normal, half1, half2, radius)
 @njit(**LEAF)
 def wall_candidate(px, py, pz, center, axis1, axis2, normal, half1, half2, radius, skin):
     """Whether a sphere may touch a wall before it has moved ``skin`` / 2 (with the wall's own
-    motion inside the skin, see ``neighbors``): over the face at any depth, or beside it within
-    ``skin`` of the rim from in front of the plane or from up to ``skin`` behind it (such a
-    sphere may come round in front)."""
+    motion inside the skin, see ``neighbors``): over the face within a radius and the skin of
+    its plane on either side (a contact driven across the plane goes on; a deeper one has
+    stopped the run), or beside it within ``skin`` of the rim from in front of the plane or from
+    up to ``skin`` behind it (such a sphere may come round in front)."""
     rx, ry, rz, h, s1, s2 = _local(px, py, pz, center, axis1, axis2, normal)
     if abs(s1) <= half1 and abs(s2) <= half2:
-        return h < radius + skin
+        return abs(h) < radius + skin
     if h <= -skin:
         return False
     dx, dy, dz = _from_rim(rx, ry, rz, s1, s2, axis1, axis2, half1, half2)

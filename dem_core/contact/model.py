@@ -595,42 +595,44 @@ def build_contact_pass(spec: ContactSpec):
                 i = wpair_i[q]
                 w = wpair_w[q]
                 ri = radius[i]
-                # the face (signed distance, valid behind the plane) or the nearest rim point
-                overlap, nx, ny, nz, _h = wall_overlap(
+                # the face (signed distance) or the nearest rim point; a contact starts only in
+                # front of the plane, and one that is driven across it goes on (its overlap past
+                # the radius then stops the run): walls are one-sided, and never let a sphere
+                # through unseen
+                overlap, nx, ny, nz, h = wall_overlap(
                     position[i, 0], position[i, 1], position[i, 2], wall_center[w], wall_axis1[w],
                     wall_axis2[w], wall_normal[w], wall_half[w, 0], wall_half[w, 1], ri)
-                if not overlap > 0.0:
-                    if TRACK:
-                        if wtouch[q]:
-                            if LEDGER:
-                                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
-                                ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
-                                dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
-                                doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
-                                doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
-                                psx = 0.0
-                                psy = 0.0
-                                psz = 0.0
-                                e_old = 0.0
-                                if PW_HIST:
-                                    psx = whist[q, H_FT]
-                                    psy = whist[q, H_FT + 1]
-                                    psz = whist[q, H_FT + 2]
-                                    e_old = whist[q, H_ET]
-                                d_nd, d_td, d_fr, d_se = pw_inc(
-                                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
-                                    0.0, 0.0, 0.0, 0.0)
-                                released = e_old + d_se
-                                l_nd += d_nd
-                                l_td += d_td
-                                l_fr += d_fr
-                                l_sep += released
-                                if PER_PARTICLE:
-                                    add_share(share, i, d_nd, d_td, d_fr, released, True)
-                            for k in range(WIDTH):
-                                whist[q, k] = 0.0
-                            wtouch[q] = 0
+                if not (overlap > 0.0 and (h > 0.0 or wtouch[q])):
+                    if wtouch[q]:
+                        if LEDGER:
+                            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
+                            ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
+                            dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
+                            doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
+                            doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
+                            psx = 0.0
+                            psy = 0.0
+                            psz = 0.0
+                            e_old = 0.0
+                            if PW_HIST:
+                                psx = whist[q, H_FT]
+                                psy = whist[q, H_FT + 1]
+                                psz = whist[q, H_FT + 2]
+                                e_old = whist[q, H_ET]
+                            d_nd, d_td, d_fr, d_se = pw_inc(
+                                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
+                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
+                                0.0, 0.0, 0.0, 0.0)
+                            released = e_old + d_se
+                            l_nd += d_nd
+                            l_td += d_td
+                            l_fr += d_fr
+                            l_sep += released
+                            if PER_PARTICLE:
+                                add_share(share, i, d_nd, d_td, d_fr, released, True)
+                        for k in range(WIDTH):
+                            whist[q, k] = 0.0
+                        wtouch[q] = 0
                     if record:
                         wrec[q, R_OVERLAP] = -1.0
                     continue
@@ -677,8 +679,7 @@ def build_contact_pass(spec: ContactSpec):
                     whist[q, H_FT] = nsx
                     whist[q, H_FT + 1] = nsy
                     whist[q, H_FT + 2] = nsz
-                if TRACK:
-                    wtouch[q] = 1
+                wtouch[q] = 1
                 fx = fn * nx + ftx
                 fy = fn * ny + fty
                 fz = fn * nz + ftz

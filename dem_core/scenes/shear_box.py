@@ -384,7 +384,7 @@ class ShearBox:
         if old.requested_tangential == tangential:
             return
         ck = checkpoint(old)
-        new = Simulation(position=ck["position"], tangential=tangential, **self._sim_args)
+        new = Simulation(position=ck["position"], tangential=tangential, check_state=False, **self._sim_args)
         restore(new, ck)
         new._time_base, new._step_base, new.step = old.time, old.step, old.step
         new.set_time_step(dt=old.dt)
