@@ -322,7 +322,9 @@ def _time_passes(sim, n_reps: int) -> dict:
     is snapshotted first and restored afterwards, so the simulation continues exactly where it
     was (the repetitions are not physical steps: no Verlet test, no wall loads).
     """
-    from .integrate import closing_kick, opening_kick_drift, reduce_chunks
+    from .integrate import integrators, reduce_chunks
+
+    opening_kick_drift, closing_kick = integrators(sim.spec.parallel)
 
     K = sim.K
     clock = time.perf_counter

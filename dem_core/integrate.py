@@ -32,38 +32,110 @@ COURANT_LIMIT = 1.0
 _PAR = dict(LEAF, parallel=True)
 
 
+@njit(**LEAF)
+def _open_chunk(lo, hi, position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                roll_torque, inv_mass, inv_inertia, gravity, dt, ref_position):
+    """The opening half kick and drift of particles [lo, hi); their largest squared
+    displacement since the last neighbour build."""
+    half = 0.5 * dt
+    worst = 0.0
+    for i in range(lo, hi):
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        d2 = 0.0
+        for k in range(3):
+            a = force[i, k] * im + gravity[k]
+            v = velocity[i, k] + half * a
+            velocity[i, k] = v
+            x = position[i, k] + dt * v
+            position[i, k] = x
+            velocity_pred[i, k] = v + half * a
+            alpha = (torque[i, k] + roll_torque[i, k]) * ii
+            w = spin[i, k] + half * alpha
+            spin[i, k] = w
+            spin_pred[i, k] = w + half * alpha
+            d = x - ref_position[i, k]
+            d2 += d * d
+        if not (d2 <= worst):
+            worst = d2
+    return worst
+
+
 @njit(**_PAR)
 def opening_kick_drift(position, velocity, velocity_pred, spin, spin_pred, force, torque,
                        roll_torque, inv_mass, inv_inertia, gravity, dt, ref_position,
                        chunk_lo, chunk_hi, partial):
-    """v += dt/2 a; x += dt v; v_pred = v + dt/2 a (and the same for spins).
+    """v += dt/2 a; x += dt v; v_pred = v + dt/2 a (and the same for spins), one chunk per thread.
 
     ``partial[c]`` receives the largest squared displacement since the last neighbour build in
     chunk c (the Verlet-list validity test).
     """
-    half = 0.5 * dt
     for c in prange(chunk_lo.shape[0]):
-        worst = 0.0
-        for i in range(chunk_lo[c], chunk_hi[c]):
-            im = inv_mass[i]
-            ii = inv_inertia[i]
-            d2 = 0.0
+        partial[c] = _open_chunk(chunk_lo[c], chunk_hi[c], position, velocity, velocity_pred, spin,
+                                 spin_pred, force, torque, roll_torque, inv_mass, inv_inertia,
+                                 gravity, dt, ref_position)
+
+
+@njit(**LEAF)
+def opening_kick_drift_serial(position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                              roll_torque, inv_mass, inv_inertia, gravity, dt, ref_position,
+                              chunk_lo, chunk_hi, partial):
+    """``opening_kick_drift`` without a parallel region (one-thread step loops)."""
+    for c in range(chunk_lo.shape[0]):
+        partial[c] = _open_chunk(chunk_lo[c], chunk_hi[c], position, velocity, velocity_pred, spin,
+                                 spin_pred, force, torque, roll_torque, inv_mass, inv_inertia,
+                                 gravity, dt, ref_position)
+
+
+@njit(**LEAF)
+def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
+                 inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
+                 chunk_lo, chunk_hi, partial, dissipation):
+    """The closing half kick of chunk c's particles (see ``closing_kick``)."""
+    half = 0.5 * dt
+    ekt = 0.0
+    ekr = 0.0
+    epot = 0.0
+    d_roll = 0.0
+    vmax2 = 0.0
+    imax = -1
+    for i in range(chunk_lo[c], chunk_hi[c]):
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        if rolling:
+            wtx = spin[i, 0] + dt * torque[i, 0] * ii
+            wty = spin[i, 1] + dt * torque[i, 1] * ii
+            wtz = spin[i, 2] + dt * torque[i, 2] * ii
+            _, _, _, mx, my, mz = rolling_projection(wtx, wty, wtz, roll_strength[i],
+                                                     inertia[i], dt)
+            if not initial:
+                d = -0.5 * ((roll_torque[i, 0] + mx) * spin[i, 0]
+                            + (roll_torque[i, 1] + my) * spin[i, 1]
+                            + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
+                d_roll += d
+                dissipation[0, i, 3] += d
+            roll_torque[i, 0] = mx
+            roll_torque[i, 1] = my
+            roll_torque[i, 2] = mz
+        if not initial:
             for k in range(3):
-                a = force[i, k] * im + gravity[k]
-                v = velocity[i, k] + half * a
-                velocity[i, k] = v
-                x = position[i, k] + dt * v
-                position[i, k] = x
-                velocity_pred[i, k] = v + half * a
-                alpha = (torque[i, k] + roll_torque[i, k]) * ii
-                w = spin[i, k] + half * alpha
-                spin[i, k] = w
-                spin_pred[i, k] = w + half * alpha
-                d = x - ref_position[i, k]
-                d2 += d * d
-            if not (d2 <= worst):
-                worst = d2
-        partial[c] = worst
+                velocity[i, k] += half * (force[i, k] * im + gravity[k])
+                spin[i, k] += half * (torque[i, k] + roll_torque[i, k]) * ii
+        v2 = velocity[i, 0] ** 2 + velocity[i, 1] ** 2 + velocity[i, 2] ** 2
+        if not (v2 <= vmax2):
+            vmax2 = v2
+            imax = i
+        if sample:
+            ekt += 0.5 * mass[i] * v2
+            ekr += 0.5 * inertia[i] * (spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2)
+            epot -= mass[i] * (gravity[0] * position[i, 0] + gravity[1] * position[i, 1]
+                               + gravity[2] * position[i, 2])
+    partial[c, 0] = ekt
+    partial[c, 1] = ekr
+    partial[c, 2] = epot
+    partial[c, 3] = d_roll
+    partial[c, 4] = vmax2
+    partial[c, 5] = imax
 
 
 @njit(**_PAR)
@@ -80,51 +152,21 @@ def closing_kick(position, velocity, spin, force, torque, roll_torque, roll_stre
     ``partial[c]`` receives [E_kt, E_kr, -sum m g.x, rolling dissipation, max speed^2, argmax].
     On the ``initial`` call (t = 0, no step taken yet) velocities are left as they are.
     """
-    half = 0.5 * dt
     for c in prange(chunk_lo.shape[0]):
-        ekt = 0.0
-        ekr = 0.0
-        epot = 0.0
-        d_roll = 0.0
-        vmax2 = 0.0
-        imax = -1
-        for i in range(chunk_lo[c], chunk_hi[c]):
-            im = inv_mass[i]
-            ii = inv_inertia[i]
-            if rolling:
-                wtx = spin[i, 0] + dt * torque[i, 0] * ii
-                wty = spin[i, 1] + dt * torque[i, 1] * ii
-                wtz = spin[i, 2] + dt * torque[i, 2] * ii
-                _, _, _, mx, my, mz = rolling_projection(wtx, wty, wtz, roll_strength[i],
-                                                         inertia[i], dt)
-                if not initial:
-                    d = -0.5 * ((roll_torque[i, 0] + mx) * spin[i, 0]
-                                + (roll_torque[i, 1] + my) * spin[i, 1]
-                                + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
-                    d_roll += d
-                    dissipation[0, i, 3] += d
-                roll_torque[i, 0] = mx
-                roll_torque[i, 1] = my
-                roll_torque[i, 2] = mz
-            if not initial:
-                for k in range(3):
-                    velocity[i, k] += half * (force[i, k] * im + gravity[k])
-                    spin[i, k] += half * (torque[i, k] + roll_torque[i, k]) * ii
-            v2 = velocity[i, 0] ** 2 + velocity[i, 1] ** 2 + velocity[i, 2] ** 2
-            if not (v2 <= vmax2):
-                vmax2 = v2
-                imax = i
-            if sample:
-                ekt += 0.5 * mass[i] * v2
-                ekr += 0.5 * inertia[i] * (spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2)
-                epot -= mass[i] * (gravity[0] * position[i, 0] + gravity[1] * position[i, 1]
-                                   + gravity[2] * position[i, 2])
-        partial[c, 0] = ekt
-        partial[c, 1] = ekr
-        partial[c, 2] = epot
-        partial[c, 3] = d_roll
-        partial[c, 4] = vmax2
-        partial[c, 5] = imax
+        _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
+                     inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
+                     chunk_lo, chunk_hi, partial, dissipation)
+
+
+@njit(**LEAF)
+def closing_kick_serial(position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
+                        inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
+                        chunk_lo, chunk_hi, partial, dissipation):
+    """``closing_kick`` without a parallel region (one-thread step loops)."""
+    for c in range(chunk_lo.shape[0]):
+        _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
+                     inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
+                     chunk_lo, chunk_hi, partial, dissipation)
 
 
 @njit(**_PAR)
@@ -156,6 +198,19 @@ def reduce_chunks(acc_force, acc_torque, acc_roll, rolling, chunk_lo, span_hi):
 
 
 SERVO_INTEGRAL_STEPS = 2000.0
+
+
+def integrators(parallel: bool):
+    """(opening_kick_drift, closing_kick) for a step loop on several threads, or on one.
+
+    The parallel kernels loop over the chunks with ``prange``, so every call opens a parallel
+    region, even with one chunk: 1-2 us with OpenMP but 30-130 us with the workqueue or TBB
+    (``grainlab bench --threading``), which is most of a step of a small scene. One-thread
+    loops use the ``_serial`` twins, which share the per-chunk body (the same arithmetic, bit
+    for bit) and open no region."""
+    if parallel:
+        return opening_kick_drift, closing_kick
+    return opening_kick_drift_serial, closing_kick_serial
 
 
 @njit(**LEAF)

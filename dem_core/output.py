@@ -172,6 +172,8 @@ class RunWriter:
             "coulomb_limit": "spring + tangential dashpot" if sim.spec.dashpot_in_cap else "spring only (the paper)",
             "skin": sim.skin,
             "threads": sim.threads,
+            "threads_requested": getattr(sim, "threads_requested", str(sim.threads)),
+            "threads_reason": getattr(sim, "threads_reason", ""),
             "threading_layer": sim.threading_layer,
             "gravity": sim.gravity,
             "normal_force_clamp": "total normal force (elastic + damping) clamped at >= 0",

@@ -33,7 +33,7 @@ COURANT = "courant"     # a number, or "auto" (the time-step rule of dem_core.wa
 
 SCHEMA = {
     "scene": {"title": str, "description": str, "preset": str, "kind": str},
-    "simulation": {"duration": NUM, "courant": COURANT, "dt": NUM, "gravity": VEC3, "threads": int,
+    "simulation": {"duration": NUM, "courant": COURANT, "dt": NUM, "gravity": VEC3, "threads": "threads",
                    "skin": NUM, "seed": int, "min_steps_per_contact": NUM, "max_courant": NUM},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
     "model": {"tangential": str, "ledger": bool, "particle_energy": bool, "coulomb_limit": str},
@@ -68,7 +68,7 @@ ARRAYS = ("materials", "interactions", "walls")
 SHEAR_TABLES = ("shear_box", "sample", "protocol")
 
 DEFAULTS = {
-    "simulation": {"courant": 0.2, "gravity": [0.0, 0.0, -9.81], "threads": 1, "seed": 0},
+    "simulation": {"courant": 0.2, "gravity": [0.0, 0.0, -9.81], "threads": "auto", "seed": 0},
     "output": {"samples": 500, "frames": 10, "contacts": True},
     "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True, "coulomb_limit": "total"},
     "watchdog": {"max_overlap_ratio": 0.25},
@@ -76,6 +76,10 @@ DEFAULTS = {
 
 
 def _check_type(where, value, kind):
+    if kind == "threads":
+        if value == "auto" or (isinstance(value, int) and not isinstance(value, bool)):
+            return
+        raise SceneError(f"{where} = {value!r}: expected a whole number of threads or \"auto\"")
     if kind == COURANT:
         if value == "auto":
             return
@@ -142,7 +146,10 @@ def validate(data: dict) -> dict:
             raise SceneError(f"output.{key} = {out[key]!r}: must be >= {low}")
     if "sample_interval" in out and not out["sample_interval"] > 0:
         raise SceneError(f"output.sample_interval = {out['sample_interval']!r}: must be a positive time [s]")
-    for table, key in (("simulation", "threads"), ("simulation", "duration"), ("simulation", "dt"),
+    threads = data.get("simulation", {}).get("threads")
+    if threads is not None and threads != "auto" and not threads >= 1:
+        raise SceneError(f"simulation.threads = {threads!r}: must be a whole number >= 1 or \"auto\"")
+    for table, key in (("simulation", "duration"), ("simulation", "dt"),
                        ("simulation", "skin"), ("particles", "max_initial_overlap")):
         value = data.get(table, {}).get(key)
         if value is not None and not value > 0:

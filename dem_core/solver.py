@@ -33,7 +33,8 @@ from .contact.geometry import wall_overlap
 from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC,
                             W_FEL, W_FN, W_FT, W_K, W_NC, ContactSpec, build_contact_pass)
 from .errors import GrainlabWarning, SceneError, SimulationError
-from .integrate import closing_kick, opening_kick_drift, reduce_chunks, servo_velocities
+from .threads import available_cores, choose_threads  # noqa: F401 - available_cores is API
+from .integrate import integrators, reduce_chunks, servo_velocities
 from .walls import MOTION_MODES
 
 STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
@@ -130,6 +131,7 @@ class Work(NamedTuple):
 def build_stepper(spec: ContactSpec):
     """The compiled step loop for ``spec`` (memoised per process)."""
     contact_pass = build_contact_pass(spec)
+    opening_kick_drift, closing_kick = integrators(spec.parallel)
     ROLLING = spec.rolling
 
     @njit(fastmath=FASTMATH)
@@ -258,17 +260,6 @@ def _wall_loads(W, acc_wall, dt):
             W.impulse[w, k] += 0.5 * (W.force[w, k] + f_new) * dt
             W.force[w, k] = f_new
         W.work[w] += work
-
-
-def available_cores() -> int:
-    """The cores this process may run on (its CPU affinity, which a batch scheduler or
-    ``taskset`` may have narrowed), not the machine's count."""
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def _positive(field, value, default, allow_inf=False):
@@ -401,14 +392,11 @@ class Simulation:
         t_damping = bool(np.any((pp[..., P_MU] > 0) & (pp[..., P_DT] > 0))
                          or np.any((pw[..., P_MU] > 0) & (pw[..., P_DT] > 0)))
         rolling = bool(np.any(pp[..., P_MUR] > 0) or np.any(pw[..., P_MUR] > 0))
-        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-            raise SceneError(f"simulation.threads = {threads!r}: must be a whole number >= 1")
-        threads = int(threads)
-        cores = min(available_cores(), numba.config.NUMBA_NUM_THREADS)
-        self._capped_threads = None
-        if threads > cores:
-            self._capped_threads = (threads, cores)
-            threads = cores
+        choice = choose_threads(threads, n)
+        threads = choice.threads
+        self.threads_requested = choice.requested
+        self.threads_reason = choice.reason
+        self._capped_threads = choice.requested != "auto" and int(choice.requested) > threads
         numba.set_num_threads(threads)
         self.threads = threads
         self.spec = ContactSpec(tangential=pp_t, wall_tangential=wall_tangential, damping=damping,
@@ -431,9 +419,7 @@ class Simulation:
         self.warnings = []
         self._warned = {}
         if self._capped_threads:
-            asked, cores = self._capped_threads
-            self.warn("threads", f"simulation.threads = {asked}: this process may use {cores} core(s); "
-                      f"running on {cores} thread(s)")
+            self.warn("threads", self.threads_reason)
         if self.auto_courant:
             self.dt = self.max_courant * self.rayleigh_time      # set from the speeds below
             self.courant = self.max_courant
@@ -542,11 +528,15 @@ class Simulation:
         from ._config import SLOW_LAYERS, threading_layer
 
         self.threading_layer = threading_layer() if threads > 1 else "none (1 thread)"
-        if self.threading_layer in SLOW_LAYERS:
+        from .threads import MIN_PARTICLES_PER_THREAD
+
+        pays = MIN_PARTICLES_PER_THREAD.get(self.threading_layer, 0) * threads
+        if self.threading_layer in SLOW_LAYERS and n < pays:
             self.warn("threading_layer", f"Numba runs the {threads} threads on its '{self.threading_layer}' "
-                      "threading layer, where each parallel region costs 0.1-0.8 ms: with fewer than about "
-                      "10,000 spheres 2 threads can be slower than 1; set NUMBA_THREADING_LAYER=omp (OpenMP, "
-                      "about 2 us a region) or simulation.threads = 1")
+                      f"threading layer, where each parallel region costs 0.1-0.8 ms: below about {pays} "
+                      f"spheres {threads} threads are slower than 1 (this scene has {n}); set "
+                      "simulation.threads = \"auto\" (or 1), or NUMBA_THREADING_LAYER=omp (OpenMP, about "
+                      "2 us a region)")
         self.contact_time_coefficient = wd.contact_time_coefficient(self)
         self.max_approach_speed = 0.0
         self.run_max_approach_speed = 0.0
@@ -659,6 +649,7 @@ class Simulation:
             reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling, K.chunk_lo,
                           K.span_hi)
         _wall_loads(W, K.acc_wall, 0.0)
+        closing_kick = integrators(self.spec.parallel)[1]
         closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
                      P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, self.gravity,
                      self.dt, self.spec.rolling, True, True, K.chunk_lo, K.chunk_hi, K.kin,

@@ -589,7 +589,10 @@ def rolling_friction(courant=None, chunk=100) -> RollingResult:
     inertia = 0.4 * m * ROLL_RADIUS ** 2
     expected = inertia * ROLL_SPIN / (ROLL_FRICTION * m * g)
     t, w = [0.0], [ROLL_SPIN]
-    while w[-1] > 0.0:
+    # stopped: the projection leaves the spin at zero or, depending on the rounding of the
+    # host's fused multiply-adds, at a denormal-sized remainder (3e-151 rad/s seen)
+    stopped = 1e-12 * ROLL_SPIN
+    while w[-1] > stopped:
         sim.advance(chunk)
         t.append(sim.time)
         w.append(float(sim.state_by_id()["spin"][0, 2]))

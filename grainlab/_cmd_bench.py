@@ -57,6 +57,20 @@ def register(subparsers):
                         "shear test from one prepared sample, both tangential models, Courant numbers "
                         "1, 0.5, 0.2, 0.1, 0.05; about half an hour on one core), written to "
                         "reports/speed-vs-error/ (resumes the runs already complete there)")
+    p.add_argument("--threading", action="store_true",
+                   help="instead of the throughput benchmark: 1 against 2 threads under every Numba "
+                        "threading layer that loads (omp, workqueue, tbb), on columns of dense_11700 "
+                        "from 100 to 11,700 spheres, and what threads = \"auto\" picks (a few minutes); "
+                        "written to reports/bench/threading.md and threading.json")
+    p.add_argument("--peer", choices=("liggghts",), default=None,
+                   help="instead of the throughput benchmark: the same state on LIGGGHTS (written as an "
+                        "input deck with the same law) and on grainlab, alternately, 1 and 2 threads / "
+                        "MPI ranks, ledger on and off, with a check that both agree on the physics; "
+                        "written to reports/bench/peer.md and peer.json")
+    p.add_argument("--peer-steps", type=int, default=20000, metavar="N",
+                   help="with --peer: steps per run (default 20000)")
+    p.add_argument("--peer-rounds", type=int, default=2, metavar="N",
+                   help="with --peer: alternating rounds (default 2)")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="with --speed-vs-error: cases run at once (default 1, so that wall times compare)")
     p.add_argument("-o", "--out", default=None, metavar="DIR",
@@ -114,11 +128,99 @@ def cmd_speed_vs_error(args):
     return 0
 
 
+def cmd_threading(args):
+    import json
+    import os
+
+    from dem_core import bench_threads
+    from dem_core.checks import output_folder
+
+    state = _one_state(args, "grainlab bench --threading")
+    if state is None:
+        return 2
+    out_dir = output_folder(args.out or os.path.join("reports", "bench"), "the threading benchmark")
+    command = "grainlab bench --threading" + "".join(f" --state {shlex.quote(s)}" for s in args.state)
+    if args.out:
+        command += f" --out {shlex.quote(args.out)}"
+    repeats = args.repeats if args.repeats != 7 else 5
+    out = bench_threads.run_threading_bench(state, repeats=repeats)
+    out["command"] = command
+    text = bench_threads.render_markdown(out, command)
+    with open(os.path.join(out_dir, "threading.json"), "w") as fh:
+        json.dump(out, fh, indent=1)
+    with open(os.path.join(out_dir, "threading.md"), "w") as fh:
+        fh.write(text)
+    sys.stdout.write(text)
+    return 0 if out["ok"] else 1
+
+
+def _one_state(args, prog):
+    import os
+
+    from dem_core import bench
+
+    if args.state:
+        if not os.path.isfile(args.state[0]):
+            print(f"{prog}: --state {args.state[0]}: no such file", file=sys.stderr)
+            return None
+        return args.state[0]
+    ref = bench.reference_dir()
+    if ref is None:
+        print(f"{prog}: the reference packings are not found (set GRAINLAB_BENCH_DATA to the folder "
+              "holding dense_11700.csv, or pass --state FILE)", file=sys.stderr)
+        return None
+    return os.path.join(ref, bench.ACCEPTANCE_STATE + ".csv")
+
+
+def cmd_peer(args):
+    import json
+    import os
+
+    from dem_core import bench, peer_liggghts
+    from dem_core.checks import output_folder
+
+    prog = "grainlab bench --peer liggghts"
+    for name in ("peer_steps", "peer_rounds"):
+        if getattr(args, name) < 1:
+            print(f"{prog}: --{name.replace('_', '-')} {getattr(args, name)}: must be >= 1", file=sys.stderr)
+            return 2
+    path = _one_state(args, prog)
+    if path is None:
+        return 2
+    out_dir = output_folder(args.out or os.path.join("reports", "bench"), "the peer benchmark")
+    command = prog + "".join(f" --state {shlex.quote(s)}" for s in args.state)
+    if args.peer_steps != 20000:
+        command += f" --peer-steps {args.peer_steps}"
+    if args.peer_rounds != 2:
+        command += f" --peer-rounds {args.peer_rounds}"
+    if args.threads != [1, 2]:
+        command += " --threads " + ",".join(map(str, args.threads))
+    if args.ledger != ["on", "off"]:
+        command += " --ledger " + ",".join(args.ledger)
+    if args.out:
+        command += f" --out {shlex.quote(args.out)}"
+    state = bench.load_state(path)
+    out = peer_liggghts.run_peer(state, os.path.join(out_dir, "liggghts-deck"), steps=args.peer_steps,
+                                 rounds=args.peer_rounds, threads=args.threads, ledger=args.ledger)
+    out["command"] = command
+    text = peer_liggghts.render_markdown(out, command)
+    with open(os.path.join(out_dir, "peer.json"), "w") as fh:
+        json.dump(out, fh, indent=1)
+    with open(os.path.join(out_dir, "peer.md"), "w") as fh:
+        fh.write(text)
+    sys.stdout.write(text)
+    return 0 if out["agree"] in (True, None) else 1
+
+
 def cmd_bench(args):
     from dem_core.bench import BenchOptions, Protocol, run_benchmark
 
     if args.speed_vs_error:
         return cmd_speed_vs_error(args)
+    if args.threading:
+        return cmd_threading(args)
+    if args.peer:
+        return cmd_peer(args)
 
     for mode in args.ledger:
         if mode not in ("on", "off", "on-nopp"):

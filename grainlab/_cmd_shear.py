@@ -58,8 +58,9 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
 
 
 def cmd_demo(args):
-    from grainlab.cli import _preset_path
+    from grainlab.cli import _preset_path, positive_threads
 
+    positive_threads("--threads", args.threads)
     from dem_core.checks import output_folder
 
     out_dir = output_folder(args.output, "the demo's dataset and report")
@@ -82,11 +83,14 @@ def cmd_demo(args):
 
 
 def register(sub):
+    from grainlab.cli import threads_arg
+
     p = sub.add_parser("demo", help="prepare, consolidate and shear a small sample; write dataset and report")
     p.add_argument("-o", "--output", default="demo", help="output folder (default demo/)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value of the demo scene (repeatable)")
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=threads_arg, default=None,
+                   help='threads: a number or "auto" (default: the preset\'s, "auto")')
     p.add_argument("--no-report", action="store_true", help="skip the report")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_demo)

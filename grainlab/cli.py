@@ -27,10 +27,26 @@ def positive_int(option, value, allow_none=True):
     return value
 
 
+def threads_arg(text):
+    """``--threads``: a whole number or "auto" (checked by ``positive_int`` / the scene)."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        return text      # refused with a one-line message by positive_int
+
+
+def positive_threads(option, value):
+    if value == "auto":
+        return value
+    return positive_int(option, value)
+
+
 def cmd_run(args):
     from grainlab._cmd_shear import run_for_cli
 
-    positive_int("--threads", args.threads)
+    positive_threads("--threads", args.threads)
     path = _preset_path(args.scene)
     if path is None:
         print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
@@ -66,7 +82,8 @@ def main(argv=None):
     p.add_argument("-o", "--output", default="run.nc", help="output NetCDF file (default run.nc)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene value, e.g. --set simulation.courant=0.1 (repeatable)")
-    p.add_argument("--threads", type=int, default=None, help="threads (default: the scene's)")
+    p.add_argument("--threads", type=threads_arg, default=None,
+                   help='threads: a number or "auto" (default: the scene\'s; presets say "auto")')
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="DATASET",
                    help="shear-box scenes: start shearing from the sample prepared in DATASET")
