@@ -249,7 +249,9 @@ def run_peer(state: dict, folder: str, steps: int = 20000, rounds: int = 2, thre
         ver = subprocess.run([exe, "-log", "none", "-h"], capture_output=True, text=True, errors="replace",
                              cwd=folder).stdout
         first = next((ln.strip() for ln in ver.splitlines() if ln.strip().startswith("LIGGGHTS")), "LIGGGHTS")
-        out["liggghts"] = {"found": True, "binary": exe, "version": first, "mpirun": mpirun_binary()}
+        mpirun = mpirun_binary()
+        out["liggghts"] = {"found": True, "binary": os.path.basename(exe), "version": first,
+                           "mpirun": os.path.basename(mpirun) if mpirun else None}
         log(f"LIGGGHTS deck for {state['name']} written to {folder}")
     for r in range(rounds):
         for t in threads:
