@@ -129,7 +129,6 @@ def cmd_speed_vs_error(args):
 
 
 def cmd_threading(args):
-    import json
     import os
 
     from dem_core import bench_threads
@@ -146,12 +145,20 @@ def cmd_threading(args):
     out = bench_threads.run_threading_bench(state, repeats=repeats)
     out["command"] = command
     text = bench_threads.render_markdown(out, command)
-    with open(os.path.join(out_dir, "threading.json"), "w") as fh:
+    _write_report(out_dir, "threading", out, text)
+    return 0 if out["ok"] else 1
+
+
+def _write_report(out_dir, name, out, text):
+    """``<name>.json`` and ``<name>.md`` in ``out_dir``, and the markdown on stdout."""
+    import json
+    import os
+
+    with open(os.path.join(out_dir, name + ".json"), "w") as fh:
         json.dump(out, fh, indent=1)
-    with open(os.path.join(out_dir, "threading.md"), "w") as fh:
+    with open(os.path.join(out_dir, name + ".md"), "w") as fh:
         fh.write(text)
     sys.stdout.write(text)
-    return 0 if out["ok"] else 1
 
 
 def _one_state(args, prog):
@@ -173,7 +180,6 @@ def _one_state(args, prog):
 
 
 def cmd_peer(args):
-    import json
     import os
 
     from dem_core import bench, peer_liggghts
@@ -204,11 +210,7 @@ def cmd_peer(args):
                                  rounds=args.peer_rounds, threads=args.threads, ledger=args.ledger)
     out["command"] = command
     text = peer_liggghts.render_markdown(out, command)
-    with open(os.path.join(out_dir, "peer.json"), "w") as fh:
-        json.dump(out, fh, indent=1)
-    with open(os.path.join(out_dir, "peer.md"), "w") as fh:
-        fh.write(text)
-    sys.stdout.write(text)
+    _write_report(out_dir, "peer", out, text)
     return 0 if out["agree"] in (True, None) else 1
 
 
