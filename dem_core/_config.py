@@ -99,4 +99,11 @@ def _setup_cache():
 _setup_cache()
 _setup_threading()
 
-LEAF = dict(cache=CACHE, fastmath=FASTMATH, nogil=True)
+#: every kernel: ``contract`` fast-math (above) and NumPy's error model. Under Python's model a
+#: float division checks its divisor and raises ZeroDivisionError, an exit that LLVM must keep on
+#: every division of the contact pass; it cost a fifth of the contact law's time (dense_11700,
+#: one thread) and keeps loops from vectorising. Under NumPy's a division by zero gives inf or
+#: NaN as IEEE 754 says; every divisor in the kernels is guarded where zero is possible, and a
+#: NaN that got through anyway stops the run at the watchdog's next check.
+KERNEL = dict(fastmath=FASTMATH, error_model="numpy")
+LEAF = dict(KERNEL, cache=CACHE, nogil=True)

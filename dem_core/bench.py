@@ -283,13 +283,7 @@ def _pass_args(sim):
     """Arguments of the compiled passes exactly as ``solver.build_stepper``'s loop passes them
     on a non-sample, non-record step: (contact pass, opening kick-drift, closing kick)."""
     P, C, WP, W, K = sim.P, sim.C, sim.WP, sim.W, sim.K
-    contact = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius, P.mass,
-               P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
-               WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
-               W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
-               sim.table, sim.dt, False, False, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-               K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll, K.acc_wall,
-               K.ledger, K.state, K.diag, K.dissipation)
+    contact = (P, C, WP, W, K, sim.table, sim.dt, False, False)
     opening = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
                P.roll_torque, P.inv_mass, P.inv_inertia, sim.gravity, sim.dt, P.ref_position,
                K.chunk_lo, K.chunk_hi, K.disp)

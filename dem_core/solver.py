@@ -28,10 +28,12 @@ from numba import njit
 
 from . import neighbors as nb
 from . import watchdog as wd
-from ._config import FASTMATH
+from ._config import KERNEL
 from .contact.geometry import wall_overlap
-from .contact.model import (L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC,
-                            W_FEL, W_FN, W_FT, W_K, W_NC, ContactSpec, build_contact_pass)
+from .contact.tangential import TANGENTIAL_LAWS, has_spring
+from .contact.model import (D_I, D_J, D_MAX_OVERLAP, L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, P_E,
+                            R_FN, R_FT, R_OVERLAP, R_SLIDING, W_FEL, W_FN, W_FT, W_K, W_NC,
+                            ContactSpec, build_contact_pass)
 from .errors import GrainlabWarning, SceneError, SimulationError
 from .threads import available_cores, choose_threads  # noqa: F401 - available_cores is API
 from .integrate import integrators, reduce_chunks, servo_velocities
@@ -134,7 +136,7 @@ def build_stepper(spec: ContactSpec):
     opening_kick_drift, closing_kick = integrators(spec.parallel)
     ROLLING = spec.rolling
 
-    @njit(fastmath=FASTMATH)
+    @njit(**KERNEL)
     def advance(n_steps, resume, sample_last, record_last, dt, gravity, skin, limits, table,
                 P, C, WP, W, K):
         """Run up to n_steps steps. Returns (status, steps completed).
@@ -176,13 +178,7 @@ def build_stepper(spec: ContactSpec):
                     return STATUS_REBUILD, s
             sample = sample_last and s == n_steps - 1
             record = record_last and s == n_steps - 1
-            contact_pass(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius,
-                         P.mass, P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
-                         WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
-                         W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
-                         table, dt, sample, record, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-                         K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
-                         K.acc_wall, K.ledger, K.state, K.diag, K.dissipation)
+            contact_pass(P, C, WP, W, K, table, dt, sample, record)
             if n_chunks > 1:
                 reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
                               K.span_hi)
@@ -202,10 +198,10 @@ def build_stepper(spec: ContactSpec):
             wi = -1
             wj = -1
             for c in range(n_chunks):
-                if not (K.diag[c, 0] <= worst_ov):
-                    worst_ov = K.diag[c, 0]
-                    wi = int(K.diag[c, 1])
-                    wj = int(K.diag[c, 2])
+                if not (K.diag[c, D_MAX_OVERLAP] <= worst_ov):
+                    worst_ov = K.diag[c, D_MAX_OVERLAP]
+                    wi = int(K.diag[c, D_I])
+                    wj = int(K.diag[c, D_J])
             if not (worst_ov <= limits[0]):
                 K.out[0] = STATUS_OVERLAP
                 K.out[1] = s
@@ -225,7 +221,7 @@ def build_stepper(spec: ContactSpec):
     return advance
 
 
-@njit(fastmath=FASTMATH)
+@njit(**KERNEL)
 def _wall_loads(W, acc_wall, dt):
     """Sum the chunks' wall loads; boundary work and impulse of [n, n+1] by the trapezoid rule.
 
@@ -356,8 +352,9 @@ class Simulation:
                 if name != "*" and name not in index:
                     raise SceneError(f"interactions[{k}].pair names unknown material {name!r}; known: {names}")
         self.table = build_table(self.materials, self.interactions)
-        if tangential not in ("none", "coulomb", "mindlin"):
-            raise SceneError(f"model.tangential = {tangential!r}: expected 'mindlin', 'coulomb' or 'none'")
+        if tangential not in TANGENTIAL_LAWS:
+            raise SceneError(f"model.tangential = {tangential!r}: expected one of "
+                             + ", ".join(repr(k) for k in TANGENTIAL_LAWS))
         if coulomb_limit not in COULOMB_LIMITS:
             raise SceneError(f"model.coulomb_limit = {coulomb_limit!r}: expected one of {list(COULOMB_LIMITS)}")
 
@@ -372,7 +369,7 @@ class Simulation:
         pp = self.table[np.ix_(pm_set, pm_set)]
         pw = self.table[np.ix_(pm_set, wm_set)] if wm_set else np.zeros((1, 1, self.table.shape[2]))
         wall_tangential = tangential if np.any(pw[..., P_MU] > 0) else "none"
-        if tangential == "coulomb":
+        if TANGENTIAL_LAWS[tangential].viscous:
             # the Coulomb-only force min(mu F_n, Ct |v_t|) needs a dashpot to regularise it: a
             # pair without tangential damping borrows its normal damping factor (Dt = Dn)
             for a in range(self.table.shape[0]):
@@ -381,7 +378,7 @@ class Simulation:
                     if row[P_MU] > 0 and row[P_DT] <= 0:
                         if row[P_DN] <= 0:
                             raise SceneError(
-                                f"model.tangential = 'coulomb': the pair ({self.materials[a].name}, "
+                                f"model.tangential = {tangential!r}: the pair ({self.materials[a].name}, "
                                 f"{self.materials[b].name}) has friction but neither tangential_damping nor "
                                 "normal damping (restitution < 1) to regularise the Coulomb force")
                         row[P_DT] = row[P_DN]
@@ -638,13 +635,7 @@ class Simulation:
 
     def _initial_forces(self):
         P, C, WP, W, K = self.P, self.C, self.WP, self.W, self.K
-        self._contact_pass(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.radius,
-                           P.mass, P.material, C.row_start, C.pair_j, C.hist, C.touch, C.rec,
-                           WP.wpair_i, WP.wpair_w, WP.count[0], WP.hist, WP.touch, WP.rec,
-                           W.center, W.axis1, W.axis2, W.normal, W.half, W.velocity, W.material,
-                           self.table, 0.0, True, True, K.chunk_lo, K.chunk_hi, K.wchunk_lo,
-                           K.wchunk_hi, K.span_hi, K.acc_force, K.acc_torque, K.acc_roll,
-                           K.acc_wall, K.ledger, K.state, K.diag, K.dissipation)
+        self._contact_pass(P, C, WP, W, K, self.table, 0.0, True, True)
         if K.chunk_lo.shape[0] > 1:
             reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, self.spec.rolling, K.chunk_lo,
                           K.span_hi)
@@ -868,21 +859,21 @@ class Simulation:
         n = P.position.shape[0]
         m = int(C.row_start[-1])
         rows = np.repeat(np.arange(n), np.diff(C.row_start))
-        sel = np.flatnonzero(C.rec[:m, 4] > 0)
+        sel = np.flatnonzero(C.rec[:m, R_OVERLAP] > 0)
         i = rows[sel]
         j = C.pair_j[sel].astype(np.int64)
         d = P.position[i] - P.position[j]
         normal = d / np.linalg.norm(d, axis=1)[:, None]
-        ov = C.rec[sel, 4]
+        ov = C.rec[sel, R_OVERLAP]
         point = P.position[j] + (P.radius[j] - 0.5 * ov)[:, None] * normal
-        fn = C.rec[sel, 0][:, None] * normal
-        ft = C.rec[sel, 1:4]
-        slide = C.rec[sel, 5] > 0
+        fn = C.rec[sel, R_FN][:, None] * normal
+        ft = C.rec[sel, R_FT:R_FT + 3]
+        slide = C.rec[sel, R_SLIDING] > 0
         mw = int(WP.count[0])
-        wsel = np.flatnonzero(WP.rec[:mw, 4] > 0)
+        wsel = np.flatnonzero(WP.rec[:mw, R_OVERLAP] > 0)
         wi = WP.wpair_i[wsel].astype(np.int64)
         ww = WP.wpair_w[wsel].astype(np.int64)
-        wov = WP.rec[wsel, 4]
+        wov = WP.rec[wsel, R_OVERLAP]
         # the wall-contact normal: from the nearest point of the rectangle to the centre
         wn = np.empty((wsel.size, 3))
         wpoint = np.empty((wsel.size, 3))
@@ -893,15 +884,14 @@ class Simulation:
                                                W.half[w, 0], W.half[w, 1], P.radius[a])
             wn[k] = (ux, uy, uz)
             wpoint[k] = P.position[a] - (P.radius[a] - 0.5 * wov[k]) * wn[k]
-        wfn = WP.rec[wsel, 0][:, None] * wn
-        from .contact.model import P_E
+        wfn = WP.rec[wsel, R_FN][:, None] * wn
         r_eff = P.radius[i] * P.radius[j] / (P.radius[i] + P.radius[j])
         en = 8.0 / 15.0 * self.table[P.material[i], P.material[j], P_E] * np.sqrt(r_eff * ov) * ov ** 2
         wen = (8.0 / 15.0 * self.table[P.material[wi], W.material[ww], P_E]
                * np.sqrt(P.radius[wi] * wov) * wov ** 2)
         col = self.spec.layout().get("tangential_spring_energy", (None,))[0]
-        et = C.hist[sel, col] if (col is not None and self.spec.tangential == "mindlin") else np.zeros(sel.size)
-        wet = (WP.hist[wsel, col] if (col is not None and self.spec.wall_tangential == "mindlin")
+        et = C.hist[sel, col] if (col is not None and has_spring(self.spec.tangential)) else np.zeros(sel.size)
+        wet = (WP.hist[wsel, col] if (col is not None and has_spring(self.spec.wall_tangential))
                else np.zeros(wsel.size))
         return {
             "elastic_normal": np.concatenate([en, wen]),
@@ -911,9 +901,9 @@ class Simulation:
             "overlap": np.concatenate([ov, wov]),
             "normal": np.concatenate([normal, wn]),
             "force_normal": np.concatenate([fn, wfn]),
-            "force_tangential": np.concatenate([ft, WP.rec[wsel, 1:4]]),
+            "force_tangential": np.concatenate([ft, WP.rec[wsel, R_FT:R_FT + 3]]),
             "contact_point": np.concatenate([point, wpoint]),
-            "sliding": np.concatenate([slide, WP.rec[wsel, 5] > 0]),
+            "sliding": np.concatenate([slide, WP.rec[wsel, R_SLIDING] > 0]),
         }
 
     # ------------------------------------------------------------------ walls

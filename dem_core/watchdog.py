@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from .errors import SimulationError
+from .contact.model import D_I, D_J, D_MAX_OVERLAP
 from .materials import hertz_impact
 
 MIN_STEPS_PER_CONTACT = 30.0
@@ -166,10 +167,10 @@ def energy_suspects(sim) -> str:
     k = int(np.nanargmax(np.where(np.isfinite(v2), v2, np.inf)))
     parts = [f"fastest particle {int(P.pid[k])} at {math.sqrt(v2[k]):.3g} m/s"]
     ids = [int(P.pid[k])]
-    c = int(np.argmax(K.diag[:, 0])) if K.diag.shape[0] else 0
-    i, j = int(K.diag[c, 1]), int(K.diag[c, 2])
-    if i >= 0 and K.diag[c, 0] > 0:
-        parts.append(f"largest overlap {K.diag[c, 0]:.3g} R between {_who(sim, i, j)}")
+    c = int(np.argmax(K.diag[:, D_MAX_OVERLAP])) if K.diag.shape[0] else 0
+    i, j = int(K.diag[c, D_I]), int(K.diag[c, D_J])
+    if i >= 0 and K.diag[c, D_MAX_OVERLAP] > 0:
+        parts.append(f"largest overlap {K.diag[c, D_MAX_OVERLAP]:.3g} R between {_who(sim, i, j)}")
         ids.append(int(P.pid[i]))
     from .contact.model import PP_SEPARATION
 

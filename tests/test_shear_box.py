@@ -26,6 +26,25 @@ def run(tmp_path_factory):
     return path, summary
 
 
+# The servo holds sigma_n on target between the sample's rearrangements (median deviation
+# 0.05-0.24 % in 22 runs of this box: seeds 1-7, main and checkpoint-seeded runs, on two
+# kernels that differ only in rounding); a rearrangement drops the stress before the servo
+# catches it, by an amount that is one event's: p95 0.25-3.3 %, worst sample 0.6-14 % over
+# those runs (the same seed moved from 3.4 % to 5.3 % between the two kernels). The bounds
+# below hold the median tightly and the events loosely.
+SERVO_MEDIAN, SERVO_P95, SERVO_MAX = 0.005, 0.04, 0.2
+
+
+def assert_servo_holds(path, summary):
+    ds = xr.open_dataset(path)
+    shear = ds.isel(time=np.flatnonzero(ds["phase"].values == 2))
+    target = float(ds.attrs["normal_stress_target"])
+    deviation = np.abs(shear["normal_stress"].values - target) / target
+    assert np.isclose(np.percentile(deviation, 95), summary["servo_p95_deviation"], rtol=1e-9)
+    assert np.median(deviation) < SERVO_MEDIAN
+    assert summary["servo_p95_deviation"] < SERVO_P95 and summary["servo_max_deviation"] < SERVO_MAX
+
+
 def test_runs_all_phases_and_keeps_every_particle(run):
     path, summary = run
     ds = xr.open_dataset(path)
@@ -53,11 +72,20 @@ def test_formula5_terms_add_up_and_halves_agree(run):
     ntl = fx.isel(wall=names.index("upper_left")) + fx.isel(wall=names.index("rim_upper"))
     assert np.allclose(shear["formula5_F_ntl"], ntl, rtol=1e-12, atol=1e-12)
     # quasi-static: the two halves carry the same shear force within 2 % of the peak at 95 % of
-    # the samples; single rearrangements of this 400-sphere box are real momentum changes
-    # (F_st - F_sb = dPx/dt) of up to about 2-5 % (seeds 0-3 of the sample: 1.1-5.0 % at worst,
-    # 0.5-1.2 % at 95 %), never a dynamic test
+    # the samples, and rarely differ by more than 5 %. Single rearrangements of this 400-sphere
+    # box are real momentum changes (F_st - F_sb = dPx/dt) whose size is one event's: the same
+    # sample sheared by kernels that differ only in rounding had its worst sample at 6.9 % and
+    # at 16 % (3 and 2 of 197 samples above 5 %; p95 1.9 % and 1.1 %; seeds 1-3: 1.7-6.7 % at
+    # worst, 0-1 samples above 5 %). So the test counts the events instead of bounding the
+    # largest: a dynamic test would exceed 5 % at many samples.
     assert summary["formula5_p95_mismatch"] < 0.02
-    assert summary["formula5_max_mismatch"] < 0.1
+    f_st = shear["shear_force_upper"].values
+    f_sb = shear["shear_force_lower"].values
+    u = shear["shear_displacement"].values
+    steady = u >= 0.02 * np.nanmax(u)
+    mismatch = np.abs(f_st - f_sb)[steady] / np.nanmax(np.abs(f_sb))
+    assert np.isclose(mismatch.max(), summary["formula5_max_mismatch"], rtol=1e-9)
+    assert np.count_nonzero(mismatch > 0.05) <= 0.02 * mismatch.size
 
 
 def test_wall_impulses_equal_momentum_change(run):
@@ -79,8 +107,8 @@ def test_wall_impulses_equal_momentum_change(run):
 
 
 def test_servo_holds_normal_stress_and_ledger_closes(run):
-    _, summary = run
-    assert summary["servo_p95_deviation"] < 0.02 and summary["servo_max_deviation"] < 0.1
+    path, summary = run
+    assert_servo_holds(path, summary)
     assert summary["max_inertial_number"] <= 6e-4
     assert summary["shear_closure_relative_to_work"] < 5e-3
     assert summary["peak_stress_ratio"] > 0.1
@@ -110,7 +138,7 @@ def test_checkpoint_seeds_a_shear_run(run, tmp_path):
     # the seeded run starts where the first one started shearing: same particles, same cap
     k0 = int(np.flatnonzero(ds0["frame_phase"].values == 1)[-1])
     assert np.allclose(ds1["position"].isel(frame=0), ds0["position"].isel(frame=k0), atol=1e-12)
-    assert seeded["servo_p95_deviation"] < 0.02 and seeded["servo_max_deviation"] < 0.1
+    assert_servo_holds(out, seeded)
     with pytest.raises(SceneError, match="prepared with other settings"):
         run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.normal_stress=80e3"]),
                        str(tmp_path / "bad.nc"), progress=False, log=lambda *a: None, from_checkpoint=path)

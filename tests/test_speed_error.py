@@ -16,8 +16,12 @@ def test_speed_vs_error_study_writes_table_plot_and_recommendation(tmp_path):
     assert len(ref) == 1 and ref[0]["courant"] == 0.25 and ref[0]["tau_error"] == 0.0
     coarse = [r for r in rows if not r["reference"]][0]
     assert coarse["tau_error"] > 0 and coarse["closure"] > 0 and coarse["shear_seconds"] > 0
-    # the closure residual (the integration error) falls with the time step
-    assert ref[0]["closure"] < coarse["closure"]
+    # the closure residual is the integration error, small at both C. Its fall with dt is tested
+    # where it is deterministic (test_solver: the pour's closure order); the two shear runs of
+    # this 150-sphere box are different realizations whose residuals are set by a few impacts
+    # (2.8e-5 to 2.1e-4 of the boundary work at C = 0.5 or 0.25, over two samples and two
+    # kernels that differ only in rounding, falling with dt in two cases of four)
+    assert 0 < ref[0]["closure"] < 1e-3 and coarse["closure"] < 1e-3
     for name in ("README.md", "speed_vs_error.png", "speed_vs_error.json"):
         assert os.path.getsize(os.path.join(out, name)) > 100
     data = json.load(open(os.path.join(out, "speed_vs_error.json")))

@@ -15,15 +15,16 @@ from functools import lru_cache
 import numpy as np
 from numba import njit, prange
 
-from .._config import FASTMATH
+from .._config import KERNEL
 from .._math import cross3, rotate_rescale_tangent
 from .damping import dashpot_interval_factor, viscous_coefficient
 from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_force, hertz_tangent_stiffness
-from .tangential import (cap_total_force, coulomb_force, mean_sqrt_r_overlap, mindlin_stiffness,
-                         mindlin_update)
+from .tangential import (TANGENTIAL_LAWS, cap_total_force, coulomb_force, has_spring,
+                         mean_sqrt_r_overlap, mindlin_update, tangential_law)
 
-TANGENTIAL_MODELS = ("none", "coulomb", "mindlin")
+#: the tangential laws a scene may name (``tangential.TANGENTIAL_LAWS``, one row each)
+TANGENTIAL_MODELS = tuple(TANGENTIAL_LAWS)
 
 # columns of the pair-parameter table table[m_a, m_b, :]
 P_E, P_G, P_MU, P_MUR, P_DN, P_DT = range(6)
@@ -68,7 +69,8 @@ N_REC = 6
 class ContactSpec:
     """What the contact pass computes; hashable, the key of the kernel cache.
 
-    tangential : model between spheres, "none" | "coulomb" | "mindlin"
+    tangential : law between spheres, a key of ``tangential.TANGENTIAL_LAWS`` ("none" |
+        "coulomb" | "mindlin")
     wall_tangential : model between spheres and walls ("none" when no wall has friction)
     damping : any viscous damping (normal or tangential) in the scene
     tangential_damping : any pair with friction has a tangential dashpot (Dt > 0)
@@ -92,29 +94,35 @@ class ContactSpec:
 
     def __post_init__(self):
         for field, value in (("tangential", self.tangential), ("wall_tangential", self.wall_tangential)):
-            if value not in TANGENTIAL_MODELS:
-                raise ValueError(f"ContactSpec.{field} = {value!r}: expected one of {TANGENTIAL_MODELS}")
+            if value not in TANGENTIAL_LAWS:
+                raise ValueError(f"ContactSpec.{field} = {value!r}: expected one of {tuple(TANGENTIAL_LAWS)}")
         if self.particle_energy and not self.ledger:
             raise ValueError("ContactSpec.particle_energy needs ledger=True")
 
     @property
-    def mindlin(self) -> bool:
-        return "mindlin" in (self.tangential, self.wall_tangential)
+    def spring(self) -> bool:
+        """Some contact keeps a tangential spring in its history (a spring law)."""
+        return has_spring(self.tangential) or has_spring(self.wall_tangential)
+
+    @property
+    def viscous(self) -> bool:
+        """Some contact's tangential force is the capped dashpot (a viscous law)."""
+        return tangential_law(self.tangential).viscous or tangential_law(self.wall_tangential).viscous
 
     def layout(self) -> dict:
         """History slots this spec needs: name -> (first column, size)."""
         names = []
-        if self.mindlin:
+        if self.spring:
             names.append("tangential_spring_force")
             if self.ledger:
                 names.append("tangential_spring_energy")
-        coulomb = "coulomb" in (self.tangential, self.wall_tangential)
+        coulomb = self.viscous
         tangential = self.tangential != "none" or self.wall_tangential != "none"
         if self.ledger and (self.damping or tangential):
             names.append("previous_normal")
         if self.ledger and self.damping:
             names.append("previous_normal_damping")
-        if self.ledger and (coulomb or (self.mindlin and self.damping and self.tangential_damping)):
+        if self.ledger and (coulomb or (self.spring and self.damping and self.tangential_damping)):
             names.append("previous_tangential")
         if self.ledger and coulomb:
             names.append("previous_sliding")
@@ -149,18 +157,30 @@ class ContactSpec:
         return " ".join(parts)
 
 
+@njit(**KERNEL)
+def _no_stiffness(_sqrt_r_overlap, _g_eff):
+    """Placeholder stiffness of the laws without a spring (never called)."""
+    return 0.0
+
+
 @lru_cache(maxsize=None)
 def _make_interaction(tangential: str, damping: bool, tangential_damping: bool = True,
                       dashpot_in_cap: bool = True):
-    """One contact's force law and its work increments, specialised on its model choices."""
-    MINDLIN = tangential == "mindlin"
-    COULOMB = tangential == "coulomb"
+    """One contact's force law and its work increments, specialised on its model choices.
+
+    ``tangential`` names a row of ``tangential.TANGENTIAL_LAWS``: a spring law (its stiffness
+    kernel), a viscous law (the capped dashpot) or none.
+    """
+    law = tangential_law(tangential)
+    MINDLIN = law.stiffness is not None      # a spring law (Mindlin-Deresiewicz is one)
+    COULOMB = law.viscous                    # the capped dashpot (the Coulomb-only law)
+    stiffness = law.stiffness if MINDLIN else _no_stiffness
     DAMPING = damping
     # the Coulomb-only force needs its dashpot (the solver makes Dt > 0 for it)
     TDAMP = damping and (tangential_damping or COULOMB)
     IN_CAP = dashpot_in_cap
 
-    @njit(fastmath=FASTMATH, inline="always")
+    @njit(inline="always", **KERNEL)
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
                  dsx, dsy, dsz, vpx, vpy, vpz, sx, sy, sz):
         """Forces of one contact at the current step.
@@ -216,7 +236,7 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                 # step on which the contact began loads the spring only from the touch on)
                 nsx, nsy, nsz, slip_work, sliding = mindlin_update(
                     ox, oy, oz,
-                    mindlin_stiffness(mean_sqrt_r_overlap(r_eff, overlap_prev, overlap), g_eff),
+                    stiffness(mean_sqrt_r_overlap(r_eff, overlap_prev, overlap), g_eff),
                     dsx - ds_n * nx, dsy - ds_n * ny, dsz - ds_n * nz, cap)
                 if TDAMP:
                     fdx = -ct * vtpx
@@ -236,7 +256,7 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         return (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding,
                 -vn_p)
 
-    @njit(fastmath=FASTMATH, inline="always")
+    @njit(inline="always", **KERNEL)
     def increments(pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz,
                    dox, doy, doz, nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
                    dsx, dsy, dsz, slip_work):
@@ -251,10 +271,16 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         the new ones are zero on the step after it ends.
         Returns (normal damping, tangential damping, friction, spring-energy change) [J].
         """
-        d_nd = -0.5 * (pfdn * (pnx * dox + pny * doy + pnz * doz)
-                       + fdn * (nx * dsx + ny * dsy + nz * dsz))
-        old_t = -0.5 * (pfdx * dox + pfdy * doy + pfdz * doz)
-        new_t = -0.5 * (fdx * dsx + fdy * dsy + fdz * dsz)
+        # (terms whose forces the law never has are skipped: 0 * x is not folded away)
+        d_nd = 0.0
+        if DAMPING:
+            d_nd = -0.5 * (pfdn * (pnx * dox + pny * doy + pnz * doz)
+                           + fdn * (nx * dsx + ny * dsy + nz * dsz))
+        old_t = 0.0
+        new_t = 0.0
+        if TDAMP or COULOMB:
+            old_t = -0.5 * (pfdx * dox + pfdy * doy + pfdz * doz)
+            new_t = -0.5 * (fdx * dsx + fdy * dsy + fdz * dsz)
         d_td = 0.0
         d_fr = 0.0
         d_se = 0.0
@@ -280,26 +306,24 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
 
 
 @lru_cache(maxsize=None)
-def build_contact_pass(spec: ContactSpec):
-    """The contact pass for ``spec``: forces, torques, wall loads and ledger increments.
+@lru_cache(maxsize=None)
+def _make_pair(spec: ContactSpec, tangential: str):
+    """One contact slot, the same for sphere-sphere and sphere-wall contacts.
 
-    Work is split into chunks of consecutive particles (``chunk_lo``/``chunk_hi``), each
-    accumulating into its own force arrays, so the pass runs in parallel without races and a
-    run is bitwise reproducible for a given number of chunks.
+    A slot is one row of a pair table: its history row ``h[p]`` and the kinematics of its two
+    bodies, given as the relative velocity at the centres ``dv`` = v_i - v_j (the wall's velocity
+    for j), the arm spin ``arm`` = R_i w_i + R_j w_j (R_i w_i against a wall, which does not
+    turn) and the same two at the predicted velocities. The contact point of i then moves
+    relative to j by (dv - arm x n) dt over the step, with n the unit normal from j to i.
+    ``touching`` applies the law ``tangential`` (with the spec's damping and ledger) to a slot
+    in contact; ``ended`` books the last half step of a contact that has just separated and
+    clears its row. Returns (touching, ended).
     """
-    pp, pp_inc = _make_interaction(spec.tangential, spec.damping, spec.tangential_damping,
-                                   spec.dashpot_in_cap)
-    pw, pw_inc = _make_interaction(spec.wall_tangential, spec.damping, spec.tangential_damping,
-                                   spec.dashpot_in_cap)
+    law, law_increments = _make_interaction(tangential, spec.damping, spec.tangential_damping,
+                                            spec.dashpot_in_cap)
     lay = spec.layout()
-    PP_HIST = spec.tangential == "mindlin"
-    PW_HIST = spec.wall_tangential == "mindlin"
-    PP_TANG = spec.tangential != "none"
-    PW_TANG = spec.wall_tangential != "none"
-    ROLLING = spec.rolling
+    HIST = has_spring(tangential)
     LEDGER = spec.ledger
-    PER_PARTICLE = spec.particle_energy
-    TRACK = LEDGER or spec.mindlin          # contacts keep a touch flag and a history row
     H_FT = lay.get("tangential_spring_force", (0, 0))[0]
     H_ET = lay.get("tangential_spring_energy", (0, 0))[0]
     H_N = lay.get("previous_normal", (0, 0))[0]
@@ -312,9 +336,16 @@ def build_contact_pass(spec: ContactSpec):
     HAS_SL = "previous_sliding" in lay
     WIDTH = spec.history_width
 
-    @njit(fastmath=FASTMATH, inline="always")
-    def prev_row(h, p):
-        """The previous step's applied forces of a contact (zero for slots the spec lacks)."""
+    @njit(inline="always", **KERNEL)
+    def spring(h, p):
+        """The slot's tangential spring force of the previous step [N] (zero without history)."""
+        if HIST:
+            return h[p, H_FT], h[p, H_FT + 1], h[p, H_FT + 2]
+        return 0.0, 0.0, 0.0
+
+    @njit(inline="always", **KERNEL)
+    def previous(h, p):
+        """The previous step's normal and applied forces of a slot (zero for absent slots)."""
         pnx = pny = pnz = pfdn = pfdx = pfdy = pfdz = psl = 0.0
         if HAS_N:
             pnx = h[p, H_N]
@@ -330,8 +361,8 @@ def build_contact_pass(spec: ContactSpec):
             psl = h[p, H_SL]
         return pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl
 
-    @njit(fastmath=FASTMATH, inline="always")
-    def store_row(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding):
+    @njit(inline="always", **KERNEL)
+    def store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding):
         if HAS_N:
             h[p, H_N] = nx
             h[p, H_N + 1] = ny
@@ -345,24 +376,164 @@ def build_contact_pass(spec: ContactSpec):
         if HAS_SL:
             h[p, H_SL] = 1.0 if sliding else 0.0
 
-    @njit(fastmath=FASTMATH, inline="always")
-    def add_share(share, k, d_nd, d_td, d_fr, released, separated):
-        """Book dissipation into particle k's share (energy maps); ``separated`` (a constant at
-        each call site) adds the spring work released at separation."""
-        share[k, PP_NORMAL_DAMPING] += d_nd
-        share[k, PP_TANGENTIAL_DAMPING] += d_td
-        share[k, PP_FRICTION] += d_fr
-        if separated:
-            share[k, PP_SEPARATION] += released
+    @njit(inline="always", **KERNEL)
+    def touching(h, p, nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
+                 dvx, dvy, dvz, wx, wy, wz, pvx, pvy, pvz, pwx, pwy, pwz, dt):
+        """Forces of a slot in contact and its work over the step; updates its history row.
 
-    @njit(parallel=spec.parallel, fastmath=FASTMATH)
-    def contact_pass(position, velocity, velocity_pred, spin, spin_pred, radius, mass, material,
-                     row_start, pair_j, hist, touch, rec,
-                     wpair_i, wpair_w, n_wpairs, whist, wtouch, wrec,
-                     wall_center, wall_axis1, wall_axis2, wall_normal, wall_half, wall_velocity,
-                     wall_material, table, dt, sample, record,
-                     chunk_lo, chunk_hi, wchunk_lo, wchunk_hi, span_hi,
-                     acc_force, acc_torque, acc_roll, acc_wall, ledger, state, diag, dissipation):
+        Returns (fn, ft (3), fn_elastic, sliding, approach, normal damping, tangential damping,
+        friction) with fn the normal force on i along n, ft the tangential force on i [N],
+        approach = -v_n [m/s] and the three dissipation increments of the step [J] (zero with
+        the ledger off).
+        """
+        ax, ay, az = cross3(wx, wy, wz, nx, ny, nz)
+        dsx = (dvx - ax) * dt
+        dsy = (dvy - ay) * dt
+        dsz = (dvz - az) * dt
+        ax, ay, az = cross3(pwx, pwy, pwz, nx, ny, nz)
+        vpx = pvx - ax
+        vpy = pvy - ay
+        vpz = pvz - az
+        psx, psy, psz = spring(h, p)
+        (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding,
+         approach) = law(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
+                         dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
+        d_nd = d_td = d_fr = 0.0
+        if LEDGER:
+            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = previous(h, p)
+            ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
+            dox = (dvx - ax) * dt
+            doy = (dvy - ay) * dt
+            doz = (dvz - az) * dt
+            d_nd, d_td, d_fr, d_se = law_increments(
+                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
+                nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz, dsx, dsy, dsz, slip_work)
+            store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
+            if HIST:
+                h[p, H_ET] += d_se
+        if HIST:
+            h[p, H_FT] = nsx
+            h[p, H_FT + 1] = nsy
+            h[p, H_FT + 2] = nsz
+        return fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr
+
+    @njit(inline="always", **KERNEL)
+    def ended(h, p, dvx, dvy, dvz, wx, wy, wz, dt):
+        """A slot whose contact ended during this step: the second half of the trapezoid of its
+        last forces, and the spring energy it releases; clears the row.
+        Returns (normal damping, tangential damping, friction, released) [J]."""
+        d_nd = d_td = d_fr = released = 0.0
+        if LEDGER:
+            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = previous(h, p)
+            ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
+            dox = (dvx - ax) * dt
+            doy = (dvy - ay) * dt
+            doz = (dvz - az) * dt
+            psx, psy, psz = spring(h, p)
+            e_old = h[p, H_ET] if HIST else 0.0
+            d_nd, d_td, d_fr, d_se = law_increments(
+                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            released = e_old + d_se
+        for k in range(WIDTH):
+            h[p, k] = 0.0
+        return d_nd, d_td, d_fr, released
+
+    @njit(inline="always", **KERNEL)
+    def stored_energy(h, p):
+        """The slot's tangential spring energy [J] (zero without history or ledger)."""
+        if HIST and LEDGER:
+            return h[p, H_ET]
+        return 0.0
+
+    return touching, ended, stored_energy
+
+
+@njit(inline="always", **KERNEL)
+def _record(rec, p, fn, ftx, fty, ftz, overlap, sliding):
+    """A slot's row of the contact record (frames)."""
+    rec[p, R_FN] = fn
+    rec[p, R_FT] = ftx
+    rec[p, R_FT + 1] = fty
+    rec[p, R_FT + 2] = ftz
+    rec[p, R_OVERLAP] = overlap
+    rec[p, R_SLIDING] = 1.0 if sliding else 0.0
+
+
+@njit(inline="always", **KERNEL)
+def _add_share(share, k, d_nd, d_td, d_fr, released):
+    """Book dissipation into particle k's share (energy maps)."""
+    share[k, PP_NORMAL_DAMPING] += d_nd
+    share[k, PP_TANGENTIAL_DAMPING] += d_td
+    share[k, PP_FRICTION] += d_fr
+    share[k, PP_SEPARATION] += released
+
+
+@lru_cache(maxsize=None)
+def build_contact_pass(spec: ContactSpec):
+    """The contact pass for ``spec``: forces, torques, wall loads and ledger increments.
+
+    ``contact_pass(P, C, WP, W, K, table, dt, sample, record)`` takes the solver's named
+    structures (``solver.Particles``, ``Pairs``, ``WallPairs``, ``WallState``, ``Work``). Two
+    loops walk the slots of the two pair tables, sphere-sphere (the half Verlet list) and
+    sphere-wall; each finds its slot's geometry and kinematics and hands them to the same pair
+    function (``_make_pair``), then applies the forces to its bodies.
+
+    Work is split into chunks of consecutive particles (``chunk_lo``/``chunk_hi``), each
+    accumulating into its own force arrays, so the pass runs in parallel without races and a
+    run is bitwise reproducible for a given number of chunks.
+    """
+    pp_touching, pp_ended, pp_energy = _make_pair(spec, spec.tangential)
+    pw_touching, pw_ended, pw_energy = _make_pair(spec, spec.wall_tangential)
+    PP_TANG = spec.tangential != "none"
+    PW_TANG = spec.wall_tangential != "none"
+    ROLLING = spec.rolling
+    LEDGER = spec.ledger
+    PER_PARTICLE = spec.particle_energy
+    TRACK = LEDGER or spec.spring           # contacts keep a touch flag and a history row
+
+    @njit(parallel=spec.parallel, **KERNEL)
+    def contact_pass(P, C, WP, W, K, table, dt, sample, record):
+        position = P.position
+        velocity = P.velocity
+        velocity_pred = P.velocity_pred
+        spin = P.spin
+        spin_pred = P.spin_pred
+        radius = P.radius
+        mass = P.mass
+        material = P.material
+        row_start = C.row_start
+        pair_j = C.pair_j
+        hist = C.hist
+        touch = C.touch
+        rec = C.rec
+        wpair_i = WP.wpair_i
+        wpair_w = WP.wpair_w
+        whist = WP.hist
+        wtouch = WP.touch
+        wrec = WP.rec
+        wall_center = W.center
+        wall_axis1 = W.axis1
+        wall_axis2 = W.axis2
+        wall_normal = W.normal
+        wall_half = W.half
+        wall_velocity = W.velocity
+        wall_material = W.material
+        # plain local arrays inside the parallel loop: a parfor does not write reliably through
+        # the fields of a tuple (the two-thread pass lost its sample counts that way)
+        chunk_lo = K.chunk_lo
+        chunk_hi = K.chunk_hi
+        wchunk_lo = K.wchunk_lo
+        wchunk_hi = K.wchunk_hi
+        span_hi = K.span_hi
+        acc_force = K.acc_force
+        acc_torque = K.acc_torque
+        acc_roll = K.acc_roll
+        acc_wall = K.acc_wall
+        dissipation = K.dissipation
+        ledger = K.ledger
+        state = K.state
+        diag = K.diag
         n_chunks = chunk_lo.shape[0]
         n_wall = wall_center.shape[0]
         for c in prange(n_chunks):
@@ -427,32 +598,14 @@ def build_contact_pass(spec: ContactSpec):
                         if TRACK:
                             if touch[p]:
                                 if LEDGER:
-                                    # the contact ended during this step: the second half of
-                                    # the trapezoid of its last forces, then release its spring
-                                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
-                                    # arms: -R_i n on i, +R_j n on j, so the contact point of i
-                                    # moves relative to j by dv - (R_i w_i + R_j w_j) x n
-                                    wx = ri * spin[i, 0] + rj * spin[j, 0]
-                                    wy = ri * spin[i, 1] + rj * spin[j, 1]
-                                    wz = ri * spin[i, 2] + rj * spin[j, 2]
-                                    ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
-                                    dox = (velocity[i, 0] - velocity[j, 0] - ax) * dt
-                                    doy = (velocity[i, 1] - velocity[j, 1] - ay) * dt
-                                    doz = (velocity[i, 2] - velocity[j, 2] - az) * dt
-                                    psx = 0.0
-                                    psy = 0.0
-                                    psz = 0.0
-                                    e_old = 0.0
-                                    if PP_HIST:
-                                        psx = hist[p, H_FT]
-                                        psy = hist[p, H_FT + 1]
-                                        psz = hist[p, H_FT + 2]
-                                        e_old = hist[p, H_ET]
-                                    d_nd, d_td, d_fr, d_se = pp_inc(
-                                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                                        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
-                                        0.0, 0.0, 0.0, 0.0)
-                                    released = e_old + d_se
+                                    d_nd, d_td, d_fr, released = pp_ended(
+                                        hist, p,
+                                        velocity[i, 0] - velocity[j, 0],
+                                        velocity[i, 1] - velocity[j, 1],
+                                        velocity[i, 2] - velocity[j, 2],
+                                        ri * spin[i, 0] + rj * spin[j, 0],
+                                        ri * spin[i, 1] + rj * spin[j, 1],
+                                        ri * spin[i, 2] + rj * spin[j, 2], dt)
                                     l_nd += d_nd
                                     l_td += d_td
                                     l_fr += d_fr
@@ -462,10 +615,10 @@ def build_contact_pass(spec: ContactSpec):
                                         e_td += 0.5 * d_td
                                         e_fr += 0.5 * d_fr
                                         e_sep += 0.5 * released
-                                        add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr,
-                                                  0.5 * released, True)
-                                for k in range(WIDTH):
-                                    hist[p, k] = 0.0
+                                        _add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr,
+                                                   0.5 * released)
+                                else:
+                                    pp_ended(hist, p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dt)
                                 touch[p] = 0
                         if record:
                             rec[p, R_OVERLAP] = -1.0
@@ -478,50 +631,21 @@ def build_contact_pass(spec: ContactSpec):
                     overlap = sum_r - dist
                     mj = material[j]
                     r_eff = ri * rj / sum_r
-                    m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
-                    # relative velocity at the contact: arms -R_i n (on i) and +R_j n (on j),
-                    # so v_i - v_j - (R_i w_i + R_j w_j) x n
-                    wx = ri * spin[i, 0] + rj * spin[j, 0]
-                    wy = ri * spin[i, 1] + rj * spin[j, 1]
-                    wz = ri * spin[i, 2] + rj * spin[j, 2]
-                    dvx = velocity[i, 0] - velocity[j, 0]
-                    dvy = velocity[i, 1] - velocity[j, 1]
-                    dvz = velocity[i, 2] - velocity[j, 2]
-                    ax, ay, az = cross3(wx, wy, wz, nx, ny, nz)
-                    dsx = (dvx - ax) * dt
-                    dsy = (dvy - ay) * dt
-                    dsz = (dvz - az) * dt
-                    ax, ay, az = cross3(ri * spin_pred[i, 0] + rj * spin_pred[j, 0],
-                                        ri * spin_pred[i, 1] + rj * spin_pred[j, 1],
-                                        ri * spin_pred[i, 2] + rj * spin_pred[j, 2], nx, ny, nz)
-                    vpx = velocity_pred[i, 0] - velocity_pred[j, 0] - ax
-                    vpy = velocity_pred[i, 1] - velocity_pred[j, 1] - ay
-                    vpz = velocity_pred[i, 2] - velocity_pred[j, 2] - az
-                    psx = 0.0
-                    psy = 0.0
-                    psz = 0.0
-                    if PP_HIST:
-                        psx = hist[p, H_FT]
-                        psy = hist[p, H_FT + 1]
-                        psz = hist[p, H_FT + 2]
-                    (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
-                     sliding, approach) = pp(nx, ny, nz, overlap, r_eff, m_eff, table[mi, mj, P_E],
-                                   table[mi, mj, P_G], table[mi, mj, P_MU], table[mi, mj, P_DN],
-                                   table[mi, mj, P_DT], dsx, dsy, dsz, vpx, vpy, vpz,
-                                   psx, psy, psz)
+                    (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pp_touching(
+                        hist, p, nx, ny, nz, overlap, r_eff, mass[i] * mass[j] / (mass[i] + mass[j]),
+                        table[mi, mj, P_E], table[mi, mj, P_G], table[mi, mj, P_MU],
+                        table[mi, mj, P_DN], table[mi, mj, P_DT],
+                        velocity[i, 0] - velocity[j, 0], velocity[i, 1] - velocity[j, 1],
+                        velocity[i, 2] - velocity[j, 2],
+                        ri * spin[i, 0] + rj * spin[j, 0], ri * spin[i, 1] + rj * spin[j, 1],
+                        ri * spin[i, 2] + rj * spin[j, 2],
+                        velocity_pred[i, 0] - velocity_pred[j, 0],
+                        velocity_pred[i, 1] - velocity_pred[j, 1],
+                        velocity_pred[i, 2] - velocity_pred[j, 2],
+                        ri * spin_pred[i, 0] + rj * spin_pred[j, 0],
+                        ri * spin_pred[i, 1] + rj * spin_pred[j, 1],
+                        ri * spin_pred[i, 2] + rj * spin_pred[j, 2], dt)
                     if LEDGER:
-                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(hist, p)
-                        ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
-                        dox = (dvx - ax) * dt
-                        doy = (dvy - ay) * dt
-                        doz = (dvz - az) * dt
-                        d_nd, d_td, d_fr, d_se = pp_inc(
-                            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                            nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
-                            dsx, dsy, dsz, slip_work)
-                        store_row(hist, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
-                        if PP_HIST:
-                            hist[p, H_ET] += d_se
                         l_nd += d_nd
                         l_td += d_td
                         l_fr += d_fr
@@ -529,11 +653,7 @@ def build_contact_pass(spec: ContactSpec):
                             e_nd += 0.5 * d_nd
                             e_td += 0.5 * d_td
                             e_fr += 0.5 * d_fr
-                            add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.0, False)
-                    if PP_HIST:
-                        hist[p, H_FT] = nsx
-                        hist[p, H_FT + 1] = nsy
-                        hist[p, H_FT + 2] = nsz
+                            _add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.0)
                     if TRACK:
                         touch[p] = 1
                     fx = fn * nx + ftx
@@ -560,25 +680,23 @@ def build_contact_pass(spec: ContactSpec):
                         roll[j] += s
                     if approach > max_app:
                         max_app = approach
-                    ratio = overlap / (ri if ri < rj else rj)
-                    if not (ratio <= max_ov):
-                        max_ov = ratio
-                        max_i = i
-                        max_j = j
+                    # the overlap ratio's division only for a candidate maximum
+                    # (a margin far above rounding, so the maximum found is the same)
+                    r_min = ri if ri < rj else rj
+                    if not (overlap < max_ov * r_min * 0.9999999):
+                        ratio = overlap / r_min
+                        if not (ratio <= max_ov):
+                            max_ov = ratio
+                            max_i = i
+                            max_j = j
                     if sample:
                         n_cont += 1
                         if sliding:
                             n_slide += 1
                         s_en += hertz_energy(overlap, math.sqrt(r_eff * overlap), table[mi, mj, P_E])
-                        if PP_HIST and LEDGER:
-                            s_et += hist[p, H_ET]
+                        s_et += pp_energy(hist, p)
                     if record:
-                        rec[p, R_FN] = fn
-                        rec[p, R_FT] = ftx
-                        rec[p, R_FT + 1] = fty
-                        rec[p, R_FT + 2] = ftz
-                        rec[p, R_OVERLAP] = overlap
-                        rec[p, R_SLIDING] = 1.0 if sliding else 0.0
+                        _record(rec, p, fn, ftx, fty, ftz, overlap, sliding)
                 force[i, 0] += fix
                 force[i, 1] += fiy
                 force[i, 2] += fiz
@@ -589,7 +707,7 @@ def build_contact_pass(spec: ContactSpec):
                 if ROLLING:
                     roll[i] += rolli
                 if PER_PARTICLE:
-                    add_share(share, i, e_nd, e_td, e_fr, e_sep, True)
+                    _add_share(share, i, e_nd, e_td, e_fr, e_sep)
             # ---------------------------------------------------------- sphere-wall
             for q in range(wchunk_lo[c], wchunk_hi[c]):
                 i = wpair_i[q]
@@ -604,81 +722,41 @@ def build_contact_pass(spec: ContactSpec):
                     wall_axis2[w], wall_normal[w], wall_half[w, 0], wall_half[w, 1], ri)
                 if not (overlap > 0.0 and (h > 0.0 or wtouch[q])):
                     if wtouch[q]:
+                        d_nd, d_td, d_fr, released = pw_ended(
+                            whist, q, velocity[i, 0] - wall_velocity[w, 0],
+                            velocity[i, 1] - wall_velocity[w, 1],
+                            velocity[i, 2] - wall_velocity[w, 2],
+                            ri * spin[i, 0], ri * spin[i, 1], ri * spin[i, 2], dt)
                         if LEDGER:
-                            pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
-                            ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
-                            dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
-                            doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
-                            doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
-                            psx = 0.0
-                            psy = 0.0
-                            psz = 0.0
-                            e_old = 0.0
-                            if PW_HIST:
-                                psx = whist[q, H_FT]
-                                psy = whist[q, H_FT + 1]
-                                psz = whist[q, H_FT + 2]
-                                e_old = whist[q, H_ET]
-                            d_nd, d_td, d_fr, d_se = pw_inc(
-                                pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0,
-                                0.0, 0.0, 0.0, 0.0)
-                            released = e_old + d_se
                             l_nd += d_nd
                             l_td += d_td
                             l_fr += d_fr
                             l_sep += released
                             if PER_PARTICLE:
-                                add_share(share, i, d_nd, d_td, d_fr, released, True)
-                        for k in range(WIDTH):
-                            whist[q, k] = 0.0
+                                _add_share(share, i, d_nd, d_td, d_fr, released)
                         wtouch[q] = 0
                     if record:
                         wrec[q, R_OVERLAP] = -1.0
                     continue
                 mi = material[i]
                 mw = wall_material[w]
-                ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], nx, ny, nz)
-                dsx = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
-                dsy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
-                dsz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
-                ax, ay, az = cross3(spin_pred[i, 0], spin_pred[i, 1], spin_pred[i, 2], nx, ny, nz)
-                vpx = velocity_pred[i, 0] - ri * ax - wall_velocity[w, 0]
-                vpy = velocity_pred[i, 1] - ri * ay - wall_velocity[w, 1]
-                vpz = velocity_pred[i, 2] - ri * az - wall_velocity[w, 2]
-                psx = 0.0
-                psy = 0.0
-                psz = 0.0
-                if PW_HIST:
-                    psx = whist[q, H_FT]
-                    psy = whist[q, H_FT + 1]
-                    psz = whist[q, H_FT + 2]
-                (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work,
-                 sliding, approach) = pw(nx, ny, nz, overlap, ri, mass[i], table[mi, mw, P_E],
-                               table[mi, mw, P_G], table[mi, mw, P_MU], table[mi, mw, P_DN],
-                               table[mi, mw, P_DT], dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
+                (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pw_touching(
+                    whist, q, nx, ny, nz, overlap, ri, mass[i],
+                    table[mi, mw, P_E], table[mi, mw, P_G], table[mi, mw, P_MU],
+                    table[mi, mw, P_DN], table[mi, mw, P_DT],
+                    velocity[i, 0] - wall_velocity[w, 0], velocity[i, 1] - wall_velocity[w, 1],
+                    velocity[i, 2] - wall_velocity[w, 2],
+                    ri * spin[i, 0], ri * spin[i, 1], ri * spin[i, 2],
+                    velocity_pred[i, 0] - wall_velocity[w, 0],
+                    velocity_pred[i, 1] - wall_velocity[w, 1],
+                    velocity_pred[i, 2] - wall_velocity[w, 2],
+                    ri * spin_pred[i, 0], ri * spin_pred[i, 1], ri * spin_pred[i, 2], dt)
                 if LEDGER:
-                    pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = prev_row(whist, q)
-                    ax, ay, az = cross3(spin[i, 0], spin[i, 1], spin[i, 2], pnx, pny, pnz)
-                    dox = (velocity[i, 0] - ri * ax - wall_velocity[w, 0]) * dt
-                    doy = (velocity[i, 1] - ri * ay - wall_velocity[w, 1]) * dt
-                    doz = (velocity[i, 2] - ri * az - wall_velocity[w, 2]) * dt
-                    d_nd, d_td, d_fr, d_se = pw_inc(
-                        pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                        nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
-                        dsx, dsy, dsz, slip_work)
-                    store_row(whist, q, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
-                    if PW_HIST:
-                        whist[q, H_ET] += d_se
                     l_nd += d_nd
                     l_td += d_td
                     l_fr += d_fr
                     if PER_PARTICLE:
-                        add_share(share, i, d_nd, d_td, d_fr, 0.0, False)
-                if PW_HIST:
-                    whist[q, H_FT] = nsx
-                    whist[q, H_FT + 1] = nsy
-                    whist[q, H_FT + 2] = nsz
+                        _add_share(share, i, d_nd, d_td, d_fr, 0.0)
                 wtouch[q] = 1
                 fx = fn * nx + ftx
                 fy = fn * ny + fty
@@ -715,15 +793,9 @@ def build_contact_pass(spec: ContactSpec):
                     if sliding:
                         n_slide += 1
                     s_en += hertz_energy(overlap, math.sqrt(ri * overlap), table[mi, mw, P_E])
-                    if PW_HIST and LEDGER:
-                        s_et += whist[q, H_ET]
+                    s_et += pw_energy(whist, q)
                 if record:
-                    wrec[q, R_FN] = fn
-                    wrec[q, R_FT] = ftx
-                    wrec[q, R_FT + 1] = fty
-                    wrec[q, R_FT + 2] = ftz
-                    wrec[q, R_OVERLAP] = overlap
-                    wrec[q, R_SLIDING] = 1.0 if sliding else 0.0
+                    _record(wrec, q, fn, ftx, fty, ftz, overlap, sliding)
             if LEDGER:
                 ledger[c, L_NORMAL_DAMPING] += l_nd
                 ledger[c, L_TANGENTIAL_DAMPING] += l_td

@@ -10,6 +10,7 @@ scene asks for the paper's form, where it is added outside the cap.
 F_ct = -min(mu |F_cn|, Ct |v_t|) v_t / |v_t| (the paper's "maximum Coulomb force" model).
 """
 import math
+from typing import NamedTuple
 
 from numba import njit
 
@@ -125,3 +126,52 @@ def coulomb_force(vtx, vty, vtz, ct, cap):
     mag = cap if sliding else viscous
     scale = -mag / speed
     return vtx * scale, vty * scale, vtz * scale, sliding
+
+
+class TangentialLaw(NamedTuple):
+    """One row of the tangential-law registry (``TANGENTIAL_LAWS``).
+
+    name : the value of ``model.tangential`` (and of ``ContactSpec.tangential``)
+    stiffness : for a spring law, the kernel (mean sqrt(R* delta) over the step [m], G* [Pa])
+        -> Kt [N/m] of an incremental spring kept in the contact history, rotated with the
+        contact and capped by Coulomb (``mindlin_update``); None for a law without a spring
+    viscous : the law's force is the tangential dashpot capped by Coulomb (``coulomb_force``):
+        it needs a damping factor Dt > 0, and its work is friction while the cap holds it and
+        tangential damping below the cap
+    summary : one line for listings and error messages
+
+    ``contact.model`` composes a row into the contact pass: a spring law gets the history
+    slots of its spring (force and, with the ledger, stored energy) and the spring's slip and
+    stored work in the ledger; every law with friction gets the dashpot of its pair (Dt), inside
+    or outside the Coulomb cap as the scene asks. A new law is a stiffness kernel (or a new
+    force family in ``model._make_interaction``) and one row here.
+    """
+
+    name: str
+    stiffness: object
+    viscous: bool
+    summary: str
+
+
+TANGENTIAL_LAWS = {
+    "none": TangentialLaw("none", None, False, "no tangential force"),
+    "coulomb": TangentialLaw(
+        "coulomb", None, True,
+        "history-free Coulomb force regularised by the tangential dashpot, -min(mu Fn, Ct |vt|) t"),
+    "mindlin": TangentialLaw(
+        "mindlin", mindlin_stiffness, False,
+        "Mindlin-Deresiewicz incremental spring, Kt = 8 G* sqrt(R* delta), capped by Coulomb"),
+}
+
+
+def tangential_law(name: str) -> TangentialLaw:
+    """The registry row of ``name``; a ValueError lists the known laws."""
+    try:
+        return TANGENTIAL_LAWS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"tangential law {name!r}: expected one of {sorted(TANGENTIAL_LAWS)}") from None
+
+
+def has_spring(name: str) -> bool:
+    """Whether the law keeps a tangential spring in the contact history."""
+    return tangential_law(name).stiffness is not None
