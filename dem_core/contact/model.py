@@ -305,7 +305,14 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
     return interact, increments
 
 
-@lru_cache(maxsize=None)
+@njit(inline="always", **KERNEL)
+def _displacement(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, dt):
+    """(dv - arm x n) dt: the displacement of i's contact point relative to j over a step, with
+    the arms along the unit normal n [m]."""
+    ax, ay, az = cross3(wx, wy, wz, nx, ny, nz)
+    return (dvx - ax) * dt, (dvy - ay) * dt, (dvz - az) * dt
+
+
 @lru_cache(maxsize=None)
 def _make_pair(spec: ContactSpec, tangential: str):
     """One contact slot, the same for sphere-sphere and sphere-wall contacts.
@@ -386,10 +393,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
         approach = -v_n [m/s] and the three dissipation increments of the step [J] (zero with
         the ledger off).
         """
-        ax, ay, az = cross3(wx, wy, wz, nx, ny, nz)
-        dsx = (dvx - ax) * dt
-        dsy = (dvy - ay) * dt
-        dsz = (dvz - az) * dt
+        dsx, dsy, dsz = _displacement(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, dt)
         ax, ay, az = cross3(pwx, pwy, pwz, nx, ny, nz)
         vpx = pvx - ax
         vpy = pvy - ay
@@ -401,10 +405,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
         d_nd = d_td = d_fr = 0.0
         if LEDGER:
             pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = previous(h, p)
-            ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
-            dox = (dvx - ax) * dt
-            doy = (dvy - ay) * dt
-            doz = (dvz - az) * dt
+            dox, doy, doz = _displacement(dvx, dvy, dvz, wx, wy, wz, pnx, pny, pnz, dt)
             d_nd, d_td, d_fr, d_se = law_increments(
                 pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                 nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz, dsx, dsy, dsz, slip_work)
@@ -425,10 +426,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
         d_nd = d_td = d_fr = released = 0.0
         if LEDGER:
             pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = previous(h, p)
-            ax, ay, az = cross3(wx, wy, wz, pnx, pny, pnz)
-            dox = (dvx - ax) * dt
-            doy = (dvy - ay) * dt
-            doz = (dvz - az) * dt
+            dox, doy, doz = _displacement(dvx, dvy, dvz, wx, wy, wz, pnx, pny, pnz, dt)
             psx, psy, psz = spring(h, p)
             e_old = h[p, H_ET] if HIST else 0.0
             d_nd, d_td, d_fr, d_se = law_increments(
