@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# test processes (pytest-xdist): one per core this process may use; files stay whole on one
+# worker, so module fixtures run once
+TEST_WORKERS ?= auto
 
 .PHONY: demo test venv clean verify
 
@@ -18,7 +21,7 @@ demo: $(STAMP)
 	$(BIN)/grainlab demo -o demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 verify: $(STAMP)
 	$(BIN)/grainlab verify

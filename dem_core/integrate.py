@@ -11,12 +11,24 @@ second order with damping (a lagged v(n+1/2) would make it first order). The rel
 displacement of a contact over a step is exactly v(n+1/2) dt, so the tangential springs are
 incremented with v(n+1/2).
 
-Time step: dt = C * min_i T_R,i with the Rayleigh time T_R = pi R sqrt(rho/G)/(0.1631 nu + 0.8766)
-(``materials.rayleigh_time``). The paper's dt <= C min sqrt(m/Kn) is not a time for Hertz
-contacts (Kn has units N/m^1.5); the Rayleigh time is the usual dimensionally sound choice
-(Thornton; Li, Xu & Thornton 2005; EDEM and PFC use it), it depends on the material and size
-only, and it bounds the period of the stiffest contact mode in dense packings at moderate
-loads. C = 1 is the accepted upper limit of stability; grainlab refuses C > 1.
+Time step, two rules (``simulation.time_step_rule``), each with its own Courant number C:
+
+- ``"rayleigh"`` (the default): dt = C * min_i T_R,i with the Rayleigh time
+  T_R = pi R sqrt(rho/G)/(0.1631 nu + 0.8766) (``materials.rayleigh_time``). The usual
+  dimensionally sound choice for Hertz contacts (Thornton; Li, Xu & Thornton 2005; EDEM and PFC
+  use it): it depends on the material and size only and bounds the period of the stiffest
+  contact mode in dense packings at moderate loads. C = 1 is the accepted upper limit of
+  stability; grainlab refuses a time step above one Rayleigh time.
+- ``"paper"``: the paper's Formula 4 as written, dt = C * min_i sqrt(m_i / Kn_i), with m_i the
+  mass of particle i and Kn_i = 4/3 E* sqrt(R*) of Formula 1 for a contact of i with a particle
+  like itself (E* of its material with itself, R* = R_i / 2). Kn has units N/m^1.5, so the
+  square root is not a time; it is evaluated literally, the SI number of Kn taken as if it were
+  N/m. For chrome-steel spheres of R = 0.992 mm it is 9.9e-8 s = 0.093 T_R: the paper's C = 1.0
+  is a Rayleigh C of 0.093 and its C = 0.1 one of 0.0093.
+
+Every Courant number a scene gives (``simulation.courant``, ``simulation.max_courant``, the
+shear box's ``protocol.preparation_courant``) is read in the scene's rule; the solver keeps the
+Rayleigh C internally and every dataset and report states C in both definitions.
 """
 from __future__ import annotations
 
@@ -257,18 +269,55 @@ def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, 
             wall_velocity[w, k] = wall_base_velocity[w, k] + speed * wall_normal[w, k]
 
 
-def check_courant(courant) -> None:
-    """A Courant number in (0, 1], or "auto" (the time-step rule of ``dem_core.watchdog``)."""
+TIME_STEP_RULES = ("rayleigh", "paper")
+
+
+def check_time_step_rule(rule) -> str:
+    """The name of a time-step rule (``TIME_STEP_RULES``)."""
+    from .errors import SceneError
+
+    if rule not in TIME_STEP_RULES:
+        raise SceneError(f"simulation.time_step_rule = {rule!r}: expected one of {TIME_STEP_RULES} "
+                         "(rayleigh: dt = C min T_R; paper: the paper's Formula 4, dt = C min sqrt(m/Kn))")
+    return rule
+
+
+def check_courant(courant, scale=1.0, rule="rayleigh", key="simulation.courant") -> None:
+    """A positive Courant number whose time step is at most one Rayleigh time, or "auto" (the
+    time-step rule of ``dem_core.watchdog``).
+
+    ``scale`` is the rule's reference time in Rayleigh times (1 for the Rayleigh rule, about
+    0.093 for the paper's Formula 4 on steel spheres), so the limit is ``courant * scale <= 1``;
+    ``scale=None`` checks the sign only (the rule's time is not known yet).
+    """
     from .errors import SceneError
 
     if courant == "auto":
         return
-    if not (isinstance(courant, (int, float)) and math.isfinite(courant) and courant > 0):
-        raise SceneError(f"simulation.courant = {courant!r}: must be a positive number")
-    if courant > COURANT_LIMIT:
+    if not (isinstance(courant, (int, float)) and not isinstance(courant, bool)
+            and math.isfinite(courant) and courant > 0):
+        raise SceneError(f"{key} = {courant!r}: must be a positive number")
+    if scale is not None and courant * scale > COURANT_LIMIT * (1.0 + 1e-12):
+        if rule == "rayleigh":
+            raise SceneError(
+                f"{key} = {courant!r} exceeds the stability limit {COURANT_LIMIT}: "
+                "the time step may not exceed the Rayleigh time of the smallest particle")
         raise SceneError(
-            f"simulation.courant = {courant!r} exceeds the stability limit {COURANT_LIMIT}: "
-            "the time step may not exceed the Rayleigh time of the smallest particle")
+            f"{key} = {courant!r} (time_step_rule = {rule!r}) exceeds the stability limit: its "
+            f"time step is {courant * scale:.3g} Rayleigh times of the smallest particle (at most "
+            f"{COURANT_LIMIT:g}, i.e. C <= {COURANT_LIMIT / scale:.3g} in this rule)")
+
+
+def paper_times(radius: np.ndarray, density: np.ndarray, e_self: np.ndarray) -> np.ndarray:
+    """sqrt(m_i / Kn_i) of the paper's Formula 4, evaluated literally in SI [s as if N/m].
+
+    m_i = 4/3 pi R_i^3 rho_i; Kn_i = 4/3 E*_ii sqrt(R_i / 2), the Formula-1 coefficient of a
+    contact of particle i with a particle like itself (``e_self``: E* of its material with
+    itself [Pa]).
+    """
+    mass = density * 4.0 / 3.0 * math.pi * radius ** 3
+    kn = 4.0 / 3.0 * e_self * np.sqrt(0.5 * radius)
+    return np.sqrt(mass / kn)
 
 
 def rayleigh_times(radius: np.ndarray, density: np.ndarray, shear_modulus: np.ndarray,

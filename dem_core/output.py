@@ -33,6 +33,7 @@ SCHEMA = {
     "phase": (("time",), "1", "phase index (see attribute phase_names)", I4),
     "time_step": (("time",), "s", "time step dt in use", F8),
     "courant_number": (("time",), "1", "Courant number C = dt / Rayleigh time in use", F8),
+    "courant_number_paper": (("time",), "1", "the paper's Courant number dt / min sqrt(m/Kn) (Formula 4, literal SI)", F8),
     "closure_residual": (("time",), "J", "energy closure residual R = W_b - dE_state - D", F8),
     "closure_residual_relative": (("time",), "1",
                                   "|R| / energy exchanged (max of |W_b|, D, E_kinetic+elastic(0), |dE_p|, round-off)", F8),
@@ -161,9 +162,14 @@ class RunWriter:
             "history_layout": json.dumps({k: [c, c + size] for k, (c, size) in sim.spec.layout().items()}),
             "dt": sim.dt,            # of the last phase; time_step(time) has every change
             "courant": sim.courant,
+            "courant_paper": sim.courant_paper,
             "rayleigh_time": sim.rayleigh_time,
-            "time_step_definition": "dt = C * min_i T_R,i; T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766)",
-            "time_step_rule": ("auto: dt = min(C_max T_R, t_c(v) / N_min) at every sample" if sim.auto_courant
+            "paper_time": sim.paper_time,
+            "time_step_definition": ("courant = dt / min_i T_R,i, T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) [s]; "
+                                     "courant_paper = dt / min_i sqrt(m_i / Kn_i), the paper's Formula 4 evaluated "
+                                     "literally in SI, Kn_i = 4/3 E*_ii sqrt(R_i / 2) taken as if in N/m"),
+            "time_step_rule": sim.time_step_rule,
+            "time_step_mode": ("auto: dt = min(C_max T_R, t_c(v) / N_min) at every sample" if sim.auto_courant
                                else "fixed Courant number"),
             "min_steps_per_contact": sim.min_steps_per_contact,
             "contact_time_coefficient": sim.contact_time_coefficient,
@@ -261,7 +267,7 @@ class RunWriter:
         W = sim.W
         row = {
             "time": sim.time, "step": sim.step, "phase": self._phase(phase),
-            "time_step": sim.dt, "courant_number": sim.courant,
+            "time_step": sim.dt, "courant_number": sim.courant, "courant_number_paper": sim.courant_paper,
             "max_approach_speed": e["max_approach_speed"], "steps_per_contact": e["steps_per_contact"],
             "closure_residual": residual, "closure_residual_relative": rel,
             "contacts": e["contacts"], "wall_contacts": e["wall_contacts"],
@@ -375,6 +381,7 @@ class RunWriter:
         self.closed = True
         self.log.close()
         self.attrs.update(run_status=status, dt=self.sim.dt, courant=self.sim.courant,
+                          courant_paper=self.sim.courant_paper, time_step_rule=self.sim.time_step_rule,
                           wall_seconds=self.sim.wall_seconds, compile_seconds=self.sim.compile_seconds,
                           rebuilds=self.sim.rebuilds, warnings=json.dumps(self.sim.warnings))
         try:

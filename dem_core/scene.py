@@ -33,7 +33,8 @@ COURANT = "courant"     # a number, or "auto" (the time-step rule of dem_core.wa
 
 SCHEMA = {
     "scene": {"title": str, "description": str, "preset": str, "kind": str},
-    "simulation": {"duration": NUM, "courant": COURANT, "dt": NUM, "gravity": VEC3, "threads": "threads",
+    "simulation": {"duration": NUM, "courant": COURANT, "time_step_rule": str, "dt": NUM, "gravity": VEC3,
+                   "threads": "threads",
                    "skin": NUM, "seed": int, "min_steps_per_contact": NUM, "max_courant": NUM},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
     "model": {"tangential": str, "ledger": bool, "particle_energy": bool, "coulomb_limit": str},
@@ -420,6 +421,7 @@ class Scene:
                           particle_energy=model["particle_energy"],
                           coulomb_limit=model["coulomb_limit"],
                           courant=sim_t.get("courant"), dt=sim_t.get("dt"),
+                          time_step_rule=sim_t.get("time_step_rule", "rayleigh"),
                           gravity=sim_t["gravity"], skin=sim_t.get("skin"),
                           threads=threads if threads is not None else sim_t["threads"],
                           max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"),

@@ -297,9 +297,11 @@ class Simulation:
                  skin=None, threads=1, max_overlap_ratio=0.25, max_speed=None,
                  max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
                  coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
-                 energy_warning=None, max_initial_overlap=None, check_state=True):
+                 energy_warning=None, max_initial_overlap=None, check_state=True,
+                 time_step_rule="rayleigh"):
         from .contact.params import build_table
-        from .integrate import check_courant, rayleigh_times
+        from .integrate import check_courant, check_time_step_rule, paper_times, rayleigh_times
+        from .materials import effective_modulus
 
         position = np.asarray(position, dtype=np.float64)
         n = position.shape[0] if position.ndim == 2 else -1
@@ -408,10 +410,14 @@ class Simulation:
         shear = np.array([self.materials[k].shear_modulus for k in mat])
         nu = np.array([self.materials[k].poisson_ratio for k in mat])
         self.rayleigh_time = float(np.min(rayleigh_times(radius, density, shear, nu)))
+        e_self = np.array([effective_modulus(self.materials[k], self.materials[k]) for k in mat])
+        self.paper_time = float(np.min(paper_times(radius, density, e_self)))
+        self.time_step_rule = check_time_step_rule(time_step_rule)
         self.min_steps_per_contact = _positive("simulation.min_steps_per_contact", min_steps_per_contact,
                                                wd.MIN_STEPS_PER_CONTACT)
+        # the auto rule's cap is a Rayleigh Courant number whatever the scene's rule
         self.max_courant = _positive("simulation.max_courant", max_courant, wd.AUTO_MAX_COURANT)
-        check_courant(self.max_courant)
+        check_courant(self.max_courant, key="simulation.max_courant")
         self.auto_courant = dt is None and courant == "auto"
         self.warnings = []
         self._warned = {}
@@ -421,9 +427,8 @@ class Simulation:
             self.dt = self.max_courant * self.rayleigh_time      # set from the speeds below
             self.courant = self.max_courant
         elif dt is None:
-            check_courant(courant)
-            self.dt = float(courant) * self.rayleigh_time
-            self.courant = float(courant)
+            self.courant = self.rayleigh_courant(courant)
+            self.dt = self.courant * self.rayleigh_time
         else:
             if not (math.isfinite(dt) and dt > 0):
                 raise SceneError(f"simulation.dt = {dt!r}: must be a positive number [s]")
@@ -653,16 +658,19 @@ class Simulation:
         """Simulated time [s] (counted in steps since the last change of dt, so it never drifts)."""
         return self._time_base + (self.step - self._step_base) * self.dt
 
-    def set_time_step(self, courant=None, dt=None, auto=False) -> None:
-        """Change the time step between phases (dt = C x Rayleigh time, or dt itself);
+    def set_time_step(self, courant=None, dt=None, auto=False, rule=None) -> None:
+        """Change the time step between phases (dt = C x the rule's time, or dt itself);
         ``courant="auto"`` hands it to the time-step rule (``watchdog``), any other value takes
-        it back.
+        it back. ``rule`` ("rayleigh" | "paper") changes how this and later Courant numbers are
+        read (``integrate``).
 
         Safe at any step boundary: velocity Verlet carries only v(n) and F(n) from one step
         to the next, and the ledger's trapezoid of [n, n+1] uses the dt of that step.
         """
-        from .integrate import check_courant
+        if rule is not None:
+            from .integrate import check_time_step_rule
 
+            self.time_step_rule = check_time_step_rule(rule)
         self._time_base = self.time
         self._step_base = self.step
         if not auto:
@@ -671,8 +679,7 @@ class Simulation:
             self.dt = wd.auto_dt(self, wd.speed_bound(self))
             self.courant = self.dt / self.rayleigh_time
         elif dt is None:
-            check_courant(courant)
-            self.courant = float(courant)
+            self.courant = self.rayleigh_courant(courant)
             self.dt = self.courant * self.rayleigh_time
         else:
             self.dt = float(dt)
@@ -681,6 +688,55 @@ class Simulation:
                 raise SceneError(f"dt = {dt!r} s: must be positive and at most the Rayleigh time "
                                  f"{self.rayleigh_time:.3e} s")
         self._update_limits()
+
+    # ------------------------------------------------------------------ time-step rules
+    def rule_scale(self, rule=None) -> float:
+        """The reference time of a time-step rule (default: the scene's) in Rayleigh times: 1 for
+        "rayleigh", min sqrt(m/Kn) / min T_R for "paper" (0.093 for steel spheres; ``integrate``)."""
+        from .integrate import check_time_step_rule
+
+        rule = self.time_step_rule if rule is None else check_time_step_rule(rule)
+        return 1.0 if rule == "rayleigh" else self.paper_time / self.rayleigh_time
+
+    @property
+    def courant_scale(self) -> float:
+        """``rule_scale()`` of the scene's rule."""
+        return self.rule_scale()
+
+    @property
+    def courant_paper(self) -> float:
+        """The time step as the paper's Courant number, dt / min sqrt(m/Kn) (Formula 4)."""
+        return self.dt / self.paper_time
+
+    @property
+    def courant_in_rule(self) -> float:
+        """The time step as a Courant number of the scene's own rule."""
+        return self.user_courant(self.courant)
+
+    def courant_of(self, dt: float) -> float:
+        """A time step [s] as a Courant number of the scene's rule."""
+        return dt / (self.rayleigh_time * self.courant_scale)
+
+    def user_courant(self, rayleigh_courant: float) -> float:
+        """A Rayleigh Courant number expressed in the scene's rule (for messages and outputs
+        that tell the user what to set)."""
+        return rayleigh_courant / self.courant_scale
+
+    def rayleigh_courant(self, courant, key="simulation.courant", rule=None) -> float:
+        """A Courant number given in a rule (default: the scene's), checked (positive, time step
+        at most one Rayleigh time) and converted to the Rayleigh C the solver uses."""
+        from .integrate import check_courant
+
+        rule = self.time_step_rule if rule is None else rule
+        scale = self.rule_scale(rule)
+        check_courant(courant, scale, rule, key)
+        return float(courant) * scale
+
+    def time_step_text(self) -> str:
+        """'dt = 1.06e-07 s (C = 0.1 Rayleigh, 1.07 paper)' with the scene's rule first."""
+        if self.time_step_rule == "paper":
+            return f"dt = {self.dt:.3e} s (C = {self.courant_paper:.3g} paper Formula 4, {self.courant:.3g} Rayleigh)"
+        return f"dt = {self.dt:.3e} s (C = {self.courant:.3g} Rayleigh, {self.courant_paper:.3g} paper Formula 4)"
 
     def _update_limits(self):
         """The speed watchdog: the user's limit, and never more than ``watchdog.STEP_TRAVEL``
@@ -790,7 +846,7 @@ class Simulation:
                 f"radius per step (at most {wd.STEP_TRAVEL:g}): in one step it could cross a wall or a "
                 f"neighbour unseen, and a contact at this speed lasts "
                 f"{wd.contact_time(self, value) / self.dt:.1f} steps; set simulation.courant <= "
-                f"{wd.STEP_TRAVEL * float(self.P.radius.min()) / value / self.rayleigh_time:.3g} "
+                f"{self.courant_of(wd.STEP_TRAVEL * float(self.P.radius.min()) / value):.3g} "
                 "or \"auto\"", step=step, particles=[pid_i])
         raise SimulationError(
             f"velocity runaway at step {step} (t = {self.time:.6g} s): particle {pid_i} moves at "

@@ -117,12 +117,12 @@ def check_time_step(sim, initial: bool = False) -> None:
     steps = contact_time(sim, speed) / dt_used
     if steps >= sim.min_steps_per_contact * (1.0 - 1e-9):
         return
-    need = math.floor(contact_time(sim, speed) / sim.min_steps_per_contact / sim.rayleigh_time * 1e3) / 1e3
+    need = math.floor(sim.courant_of(contact_time(sim, speed) / sim.min_steps_per_contact) * 1e3) / 1e3
     when = (f"the initial speeds let contacts form at up to {speed:.3g} m/s" if initial else
             f"contacts formed at up to {speed:.3g} m/s (by step {sim.step}, t = {sim.time:.4g} s)")
     sim.warn("steps_per_contact",
              f"{when}: such a contact lasts {contact_time(sim, speed):.3g} s, only {steps:.1f} "
-             f"steps of dt = {dt_used:.3g} s (C = {dt_used / sim.rayleigh_time:.3g}); at least "
+             f"steps of dt = {dt_used:.3g} s (C = {sim.courant_of(dt_used):.3g}); at least "
              f"{sim.min_steps_per_contact:g} are needed (30 keep a restitution of 0.2 within 1 %): set simulation.courant "
              f"<= {need:.3g} or simulation.courant = \"auto\"", worse_than=steps)
 
@@ -145,7 +145,7 @@ def check_energy(sim) -> None:
     if residual > sim.energy_warning * scale:
         sim.warn("closure", f"the ledger does not close: by step {sim.step} (t = {sim.time:.6g} s) the "
                  f"integrator lost {residual:.3e} J that no term books ({residual / scale:.3g} of the "
-                 f"{scale:.3e} J exchanged); the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too "
+                 f"{scale:.3e} J exchanged); the time step {sim.dt:.3e} s (C = {sim.courant_in_rule:.3g}) is too "
                  "coarse for this scene: lower simulation.courant or set it to \"auto\"",
                  worse_than=-residual / scale)
     if ratio <= min(sim.energy_warning, sim.max_energy_growth):
@@ -153,7 +153,7 @@ def check_energy(sim) -> None:
     text = (f"by step {sim.step} (t = {sim.time:.6g} s) the particles hold {created:.3e} J more than the "
             f"walls and gravity gave them ({ratio:.3g} of the {scale:.3e} J exchanged; model term "
             f"X_t {sum(e[k] - i[k] for k in MODEL):+.3e} J included): {energy_suspects(sim)}; "
-            f"the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too coarse for this scene: "
+            f"the time step {sim.dt:.3e} s (C = {sim.courant_in_rule:.3g}) is too coarse for this scene: "
             f"lower simulation.courant or set it to \"auto\"")
     if ratio > sim.max_energy_growth:
         raise SimulationError(f"energy runaway {text}", step=sim.step, particles=sim._suspect_ids)
@@ -275,7 +275,7 @@ def check_initial_speed(sim) -> None:
         raise SceneError(f"particles.velocity of particle {int(sim.P.pid[k])} = {v[k]:.3g} m/s: "
                          f"{v[k] * sim.dt / rmin:.3g} of the smallest radius per step of {sim.dt:.3g} s (at "
                          f"most {STEP_TRAVEL:g}): it could cross a wall or a neighbour unseen; set "
-                         f"simulation.courant <= {STEP_TRAVEL * rmin / v[k] / sim.rayleigh_time:.3g} or \"auto\"")
+                         f"simulation.courant <= {sim.courant_of(STEP_TRAVEL * rmin / v[k]):.3g} or \"auto\"")
 
 
 def step_speed_limit(sim) -> float:
@@ -329,7 +329,7 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
                 f"the limit {limit:.3g}, whatever the time step: use a stiffer material or a lower "
                 f"speed{more}")
     if steps < sim.min_steps_per_contact:
-        need = imp.contact_time / sim.min_steps_per_contact / sim.rayleigh_time
+        need = sim.courant_of(imp.contact_time / sim.min_steps_per_contact)
         return (f" {where}the time step is too coarse for this impact: at {speed:.3g} m/s (the fastest "
                 f"approach since the last sample) the contact lasts {steps:.1f} steps of {sim.dt:.3g} s and Hertz "
                 f"allows only {ratio_hertz:.3g} R; set simulation.courant <= {need:.3g} or \"auto\"")
@@ -337,4 +337,4 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
             f"overlap of {ratio_hertz:.3g} R in {steps:.0f} steps): a sustained load drives it, for "
             "example a sphere pinched between walls, a wall pressing faster than the sample can "
             f"respond, or a step too long for the stiffness of a dense packing under load (C = "
-            f"{sim.courant:.3g}: try a smaller simulation.courant)")
+            f"{sim.courant_in_rule:.3g}: try a smaller simulation.courant)")

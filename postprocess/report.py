@@ -47,7 +47,11 @@ def _meta_table(ds, path):
             ("software", a.get("source", "-")), ("git revision", a.get("git_revision", "-")),
             ("contact model", f"`{a.get('contact_model', '-')}`"), ("tangential model", a.get("tangential_model", "-")),
             ("time step dt", _fmt(float(a["dt"]), "s") if "dt" in a else "-"),
-            ("Courant number C", _fmt(float(a["courant"])) if "courant" in a else "-"),
+            ("Courant number C: Rayleigh / paper Formula 4",
+             (_fmt(float(a["courant"])) + " / " + (_fmt(float(a["courant_paper"])) if "courant_paper" in a else "-"))
+             if "courant" in a else "-"),
+            ("time-step rule of the scene", a.get("time_step_rule", "rayleigh") if a.get("time_step_rule") in
+             ("rayleigh", "paper") else "rayleigh"),
             ("time step definition", a.get("time_step_definition", "-")),
             ("normal force clamp", a.get("normal_force_clamp", "-")),
             ("particles", _fmt(int(ds.sizes.get("particle", 0)))), ("walls", ", ".join(energy.wall_names(ds)) or "-"),

@@ -144,7 +144,7 @@ def _preprocess(grid):
         for k, v in _case_scalars(ds).items():
             out[k] = ((), v)
         for a in ("sample_height_H0", "porosity", "coordination_number", "shear_speed", "inertial_number",
-                  "courant", "dt", "shear_plane_height"):
+                  "courant", "courant_paper", "dt", "shear_plane_height"):
             if a in ds.attrs:
                 out[a] = ((), float(ds.attrs[a]))
         out["u_end"] = ((), float(u[-1]) if u.size else np.nan, {"units": "m"})

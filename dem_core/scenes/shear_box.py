@@ -114,9 +114,14 @@ class ShearBox:
 
         check_memory(n, "sample.count")
         # shear-phase settings are checked now, not after the preparation they would waste
-        from ..integrate import check_courant
+        from ..integrate import check_courant, check_time_step_rule
 
-        check_courant(d["simulation"].get("courant", 0.2))
+        # simulation.courant is read in the scene's time-step rule (its limit, for the paper's
+        # rule, is checked as soon as the solver knows the spheres); the preparation's Courant
+        # number is grainlab's own setting, always on the Rayleigh rule
+        self.time_step_rule = check_time_step_rule(d["simulation"].get("time_step_rule", "rayleigh"))
+        rayleigh = self.time_step_rule == "rayleigh"
+        check_courant(d["simulation"].get("courant", 0.2), 1.0 if rayleigh else None, self.time_step_rule)
         if "shear_speed" in pr and not (isinstance(pr["shear_speed"], (int, float)) and pr["shear_speed"] > 0):
             raise SceneError(f"protocol.shear_speed = {pr['shear_speed']!r}: must be a positive speed [m/s]")
         for key in ("max_inertial_number", "consolidation_tolerance", "kinetic_ratio", "deposition_kinetic_ratio",
@@ -124,7 +129,7 @@ class ShearBox:
                     "max_deposition_time", "max_consolidation_time"):
             if key in pr and not pr[key] > 0:
                 raise SceneError(f"protocol.{key} = {pr[key]!r}: must be positive")
-        check_courant(pr["preparation_courant"])
+        check_courant(pr["preparation_courant"], key="protocol.preparation_courant")
         for key in ("samples", "shear_samples", "frames"):
             if not pr[key] >= (0 if key == "frames" else 1):
                 raise SceneError(f"protocol.{key} = {pr[key]!r}: must be >= {0 if key == 'frames' else 1}")
@@ -216,9 +221,8 @@ class ShearBox:
         self.shear_courant = sim_t.get("courant", 0.2)
         if self.shear_courant != "auto":
             self.shear_courant = float(self.shear_courant)
-        from ..integrate import check_courant
-
-        check_courant(self.shear_courant)
+            # the shear phase's time step, checked against the stability limit before preparing
+            self.sim.rayleigh_courant(self.shear_courant, rule=self.time_step_rule)
         self.mean_diameter = float(2 * radius.mean())
         self.H0 = None
         self.shear_speed = None
@@ -402,7 +406,7 @@ class ShearBox:
         self.switch_model(self.shear_tangential, writer)
         sim, pr = self.sim, self.protocol
         sim.min_steps_per_contact = self.shear_min_steps
-        sim.set_time_step(courant=self.shear_courant)
+        sim.set_time_step(courant=self.shear_courant, rule=self.time_step_rule)
         imax = float(pr["max_inertial_number"])
         rate_max = imax / (self.mean_diameter * math.sqrt(self.density / self.normal_stress))
         v_default = rate_max * self.H0
@@ -417,9 +421,13 @@ class ShearBox:
         if self.prep_friction is not None:
             sim.set_friction(self.particle_material, self.particle_material, self.shear_friction)
         if writer is not None:
-            writer.set_attrs(preparation_dt=float(self.protocol["preparation_courant"]) * sim.rayleigh_time,
-                             preparation_courant=float(self.protocol["preparation_courant"]),
-                             shear_dt=sim.dt, shear_courant=sim.courant, dt=sim.dt, courant=sim.courant)
+            prep_dt = float(self.protocol["preparation_courant"]) * sim.rayleigh_time
+            writer.set_attrs(preparation_dt=prep_dt,
+                             preparation_courant=prep_dt / sim.rayleigh_time,
+                             preparation_courant_paper=prep_dt / sim.paper_time,
+                             shear_dt=sim.dt, shear_courant=sim.courant,
+                             shear_courant_paper=sim.courant_paper, dt=sim.dt, courant=sim.courant,
+                             courant_paper=sim.courant_paper)
         self.phase = "shear"
         self.cap0 = self.cap_height()
         self.x0 = float(sim.W.center[sim.wall_index["upper_left"], 0])
@@ -434,7 +442,7 @@ class ShearBox:
         n_samples = int(pr["shear_samples"])
         box = self
         self.log(f"shearing at {v * 1e3:.4g} mm/s (inertial number {inertial:.2e}) to u = "
-                 f"{self.target_displacement * 1e3:.3g} mm: {steps} steps of {sim.dt:.3e} s (C = {sim.courant:.3g})")
+                 f"{self.target_displacement * 1e3:.3g} mm: {steps} steps of {sim.time_step_text()}")
         old_extra = self.extra
 
         def extra(s):
@@ -455,7 +463,7 @@ class ShearBox:
 
 SHEAR_ONLY = {
     "protocol": ("shear_speed", "target_displacement", "shear_samples", "frames", "max_inertial_number"),
-    "simulation": ("courant", "threads"),
+    "simulation": ("courant", "time_step_rule", "threads"),
     "scene": ("title", "description"),
     "model": ("tangential",),   # the sample is prepared with sample.preparation_tangential
 }
@@ -576,7 +584,7 @@ def accuracy_warnings(summary, sim, closure=1e-2, servo=0.02, balance=0.02, iner
     c = summary.get("shear_closure_relative_to_work", 0.0)
     if c == c and c > closure:
         out.append(f"the shear-phase closure residual is {c:.2e} of the boundary work (> {closure:.0e}): "
-                   f"the time step {sim.dt:.3e} s (C = {sim.courant:.3g}) is too coarse for this load; "
+                   f"the time step {sim.dt:.3e} s (C = {sim.courant_in_rule:.3g}) is too coarse for this load; "
                    "reduce simulation.courant")
     d95, d = summary.get("servo_p95_deviation", 0.0), summary.get("servo_max_deviation", 0.0)
     if (d95 == d95 and d95 > servo) or (d == d and d > events * servo):
