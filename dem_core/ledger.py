@@ -34,7 +34,9 @@ LONG_NAME = {
     "elastic_normal": "normal elastic energy of the contacts, sum 2/5 Kn delta^(5/2)",
     "elastic_tangential": "tangential elastic energy stored in the contact springs",
     "dissipated_normal_damping": "energy dissipated by normal viscous damping (cumulative)",
-    "dissipated_tangential_damping": "energy dissipated by tangential viscous damping (cumulative)",
+    "dissipated_tangential_damping": ("energy dissipated by the tangential dashpot (cumulative); with the "
+                                      "regularised Coulomb law (model.tangential = coulomb) its work below "
+                                      "the cap, i.e. sub-cap friction"),
     "dissipated_sliding_friction": "energy dissipated by Coulomb sliding friction (cumulative)",
     "tangential_spring_residue": ("tangential spring work still stored in contacts when they separated "
                                   "(cumulative, either sign: the incremental Mindlin spring is not conservative)"),

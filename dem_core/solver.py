@@ -288,7 +288,7 @@ class Simulation:
     position (N, 3) [m], radius (N,) [m], particle_material (N,) names or indices into
     ``materials``; ``materials`` lists every material (particles' and walls'), ``walls`` a list
     of ``Wall``, ``interactions`` a list of ``Interaction``. ``tangential`` is "mindlin",
-    "coulomb" or "none". Time step: ``dt`` [s] or ``courant`` C (dt = C min T_R).
+    "coulomb" (regularised), "coulomb_paper" (the paper's) or "none" (``contact.tangential``). Time step: ``dt`` [s] or ``courant`` C (dt = C min T_R).
     """
 
     def __init__(self, *, position, radius, particle_material, materials, walls=(),

@@ -26,6 +26,19 @@ from . import shear as _shear
 REPORT_NAME = "README.md"
 
 
+#: what the tangential terms mean under each history-free law (printed under the closure table)
+TANGENTIAL_NOTES = {
+    "coulomb": ("With the regularised Coulomb law (`model.tangential = \"coulomb\"`, "
+                "F = -min(mu Fn, Ct |v_t|) t) the force below its cap is a dashpot: D_t "
+                "(tangential damping) is that law's **sub-cap friction**, and D_f only the work "
+                "done while the cap holds it (sliding)."),
+    "coulomb_paper": ("With the paper's Coulomb-only law (`model.tangential = \"coulomb_paper\"`, "
+                      "the full mu Fn against the slip velocity, no history) every moving contact "
+                      "slides: its work is D_f, and contacts that should stick chatter, so D_f "
+                      "depends on the time step (about in proportion to dt)."),
+}
+
+
 def default_command(paths, outdir):
     """The CLI line that regenerates a report of ``paths`` into ``outdir``."""
     return "grainlab report " + " ".join(shlex.quote(os.fspath(p)) for p in paths) + f" -o {shlex.quote(os.fspath(outdir))}"
@@ -191,6 +204,9 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
                   f"and compared with the stored `closure_residual`. **Verdict: {b.verdict}.**", "",
                   b.to_markdown(), "")
         w.add("The paper's rotation energy E_M is not in the table: " + energy.NOT_DERIVABLE["rotation_energy_E_M"] + ".", "")
+        note = TANGENTIAL_NOTES.get(str(ds.attrs.get("tangential_model", "")))
+        if note:
+            w.add(note, "")
         shares = None
         if ds.sizes.get("frame", 0) and "particle_kinetic_energy" in ds:
             shares = energy.shares_check(ds)

@@ -20,8 +20,9 @@ from .._math import cross3, rotate_rescale_tangent
 from .damping import dashpot_interval_factor, viscous_coefficient
 from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_force, hertz_tangent_stiffness
-from .tangential import (TANGENTIAL_LAWS, cap_total_force, coulomb_force, has_spring,
-                         mean_sqrt_r_overlap, mindlin_update, tangential_law)
+from .tangential import (TANGENTIAL_LAWS, cap_total_force, coulomb_force, coulomb_kinetic_force,
+                         has_spring, history_free, mean_sqrt_r_overlap, mindlin_update,
+                         tangential_law)
 
 #: the tangential laws a scene may name (``tangential.TANGENTIAL_LAWS``, one row each)
 TANGENTIAL_MODELS = tuple(TANGENTIAL_LAWS)
@@ -36,7 +37,9 @@ N_PARAM = 6
 #   previous_normal (3)          unit normal of the previous step       [1]    swap -1
 #   previous_normal_damping (1)  applied normal dashpot force (along n) [N]    swap +1
 #   previous_tangential (3)      applied tangential dashpot / Coulomb   [N]    swap -1
-#   previous_sliding (1)         Coulomb limit active at previous step  [1]    swap +1
+#   previous_sliding (1)         friction share of the applied history-free force at the
+#                                previous step (1 sliding / 0 below the cap; the paper's law with
+#                                a dashpot outside the cap: the cap's share)  [1]    swap +1
 HISTORY_SLOTS = {
     "tangential_spring_force": (3, -1.0), "tangential_spring_energy": (1, 1.0),
     "previous_normal": (3, -1.0), "previous_normal_damping": (1, 1.0),
@@ -109,6 +112,12 @@ class ContactSpec:
         """Some contact's tangential force is the capped dashpot (a viscous law)."""
         return tangential_law(self.tangential).viscous or tangential_law(self.wall_tangential).viscous
 
+    @property
+    def history_free(self) -> bool:
+        """Some contact's tangential force is a history-free Coulomb law (regularised or the
+        paper's)."""
+        return history_free(self.tangential) or history_free(self.wall_tangential)
+
     def layout(self) -> dict:
         """History slots this spec needs: name -> (first column, size)."""
         names = []
@@ -116,7 +125,7 @@ class ContactSpec:
             names.append("tangential_spring_force")
             if self.ledger:
                 names.append("tangential_spring_energy")
-        coulomb = self.viscous
+        coulomb = self.history_free
         tangential = self.tangential != "none" or self.wall_tangential != "none"
         if self.ledger and (self.damping or tangential):
             names.append("previous_normal")
@@ -173,12 +182,16 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
     """
     law = tangential_law(tangential)
     MINDLIN = law.stiffness is not None      # a spring law (Mindlin-Deresiewicz is one)
-    COULOMB = law.viscous                    # the capped dashpot (the Coulomb-only law)
+    COULOMB = law.viscous                    # the capped dashpot (the regularised Coulomb law)
+    KINETIC = law.kinetic                    # the full Coulomb limit (the paper's Coulomb law)
+    FREE = COULOMB or KINETIC                # history-free: the force's work split by a share
     stiffness = law.stiffness if MINDLIN else _no_stiffness
     DAMPING = damping
-    # the Coulomb-only force needs its dashpot (the solver makes Dt > 0 for it)
-    TDAMP = damping and (tangential_damping or COULOMB)
     IN_CAP = dashpot_in_cap
+    # the regularised Coulomb force needs its dashpot (the solver makes Dt > 0 for it); the
+    # paper's law already applies the whole limit, so a dashpot inside the cap adds exactly
+    # nothing to it and only the paper's form (outside the cap) adds one
+    TDAMP = damping and (tangential_damping or COULOMB) and not (KINETIC and IN_CAP)
 
     @njit(inline="always", **KERNEL)
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
@@ -189,10 +202,12 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         point of i w.r.t. j over the last step, arms along the current n [m]; vp : predicted
         relative velocity at the contact [m/s] (drives the dashpots); s : spring force of the
         previous step (Mindlin history) [N].
-        Returns (fn, fdn, ft (3), fd (3), new spring (3), fn_elastic, slip_work, sliding,
+        Returns (fn, fdn, ft (3), fd (3), new spring (3), fn_elastic, slip_work, sliding, share,
         approach): fn the total normal force on i along n (clamped >= 0), fdn = fn - fn_elastic
         its dashpot part, ft the total tangential force on i, fd its non-spring part (the
-        tangential dashpot, or the whole Coulomb-only force), approach = -v_n [m/s].
+        tangential dashpot, or the whole history-free Coulomb force), share the part of fd
+        that is sliding friction (history-free laws: 1 or 0 for the regularised law, the
+        cap's share of cap + dashpot for the paper's), approach = -v_n [m/s].
         """
         sqrt_ro = math.sqrt(r_eff * overlap)
         fn_el = hertz_force(overlap, sqrt_ro, e_eff)
@@ -221,7 +236,8 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         nsz = 0.0
         slip_work = 0.0
         sliding = False
-        if MINDLIN or COULOMB:
+        share = 0.0
+        if MINDLIN or FREE:
             vtpx = vpx - vn_p * nx
             vtpy = vpy - vn_p * ny
             vtpz = vpz - vn_p * nz
@@ -248,17 +264,32 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                 ftx = nsx + fdx
                 fty = nsy + fdy
                 ftz = nsz + fdz
-            else:
+            elif COULOMB:
                 fdx, fdy, fdz, sliding = coulomb_force(vtpx, vtpy, vtpz, ct, cap)
+                share = 1.0 if sliding else 0.0
+                ftx = fdx
+                fty = fdy
+                ftz = fdz
+            else:
+                fdx, fdy, fdz, sliding = coulomb_kinetic_force(vtpx, vtpy, vtpz, cap)
+                share = 1.0 if sliding else 0.0
+                if TDAMP and sliding:
+                    # the paper's form: a dashpot outside the cap, parallel to the Coulomb force
+                    viscous = ct * math.sqrt(vtpx * vtpx + vtpy * vtpy + vtpz * vtpz)
+                    if cap + viscous > 0.0:
+                        share = cap / (cap + viscous)
+                    fdx -= ct * vtpx
+                    fdy -= ct * vtpy
+                    fdz -= ct * vtpz
                 ftx = fdx
                 fty = fdy
                 ftz = fdz
         return (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding,
-                -vn_p)
+                share, -vn_p)
 
     @njit(inline="always", **KERNEL)
     def increments(pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz,
-                   dox, doy, doz, nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz,
+                   dox, doy, doz, nx, ny, nz, fdn, fdx, fdy, fdz, share, nsx, nsy, nsz,
                    dsx, dsy, dsz, slip_work):
         """Work of the step [n, n+1] by the trapezoid rule over the forces actually applied.
 
@@ -278,7 +309,7 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                            + fdn * (nx * dsx + ny * dsy + nz * dsz))
         old_t = 0.0
         new_t = 0.0
-        if TDAMP or COULOMB:
+        if TDAMP or FREE:
             old_t = -0.5 * (pfdx * dox + pfdy * doy + pfdz * doz)
             new_t = -0.5 * (fdx * dsx + fdy * dsy + fdz * dsz)
         d_td = 0.0
@@ -289,10 +320,15 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                 d_fr += old_t
             else:
                 d_td += old_t
-            if sliding:
+            if share > 0.0:
                 d_fr += new_t
             else:
                 d_td += new_t
+        elif KINETIC:
+            # the work of the cap's share is sliding friction, the rest the dashpot's (both
+            # forces lie along the same tangential velocity, so the split is exact)
+            d_fr = psl * old_t + share * new_t
+            d_td = (1.0 - psl) * old_t + (1.0 - share) * new_t
         else:
             d_td = old_t + new_t
         if MINDLIN:
@@ -369,7 +405,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
         return pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl
 
     @njit(inline="always", **KERNEL)
-    def store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding):
+    def store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, share):
         if HAS_N:
             h[p, H_N] = nx
             h[p, H_N + 1] = ny
@@ -381,7 +417,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
             h[p, H_FD + 1] = fdy
             h[p, H_FD + 2] = fdz
         if HAS_SL:
-            h[p, H_SL] = 1.0 if sliding else 0.0
+            h[p, H_SL] = share
 
     @njit(inline="always", **KERNEL)
     def touching(h, p, nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
@@ -399,7 +435,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
         vpy = pvy - ay
         vpz = pvz - az
         psx, psy, psz = spring(h, p)
-        (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding,
+        (fn, fdn, ftx, fty, ftz, fdx, fdy, fdz, nsx, nsy, nsz, fn_el, slip_work, sliding, share,
          approach) = law(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
                          dsx, dsy, dsz, vpx, vpy, vpz, psx, psy, psz)
         d_nd = d_td = d_fr = 0.0
@@ -408,8 +444,8 @@ def _make_pair(spec: ContactSpec, tangential: str):
             dox, doy, doz = _displacement(dvx, dvy, dvz, wx, wy, wz, pnx, pny, pnz, dt)
             d_nd, d_td, d_fr, d_se = law_increments(
                 pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                nx, ny, nz, fdn, fdx, fdy, fdz, sliding, nsx, nsy, nsz, dsx, dsy, dsz, slip_work)
-            store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, sliding)
+                nx, ny, nz, fdn, fdx, fdy, fdz, share, nsx, nsy, nsz, dsx, dsy, dsz, slip_work)
+            store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, share)
             if HIST:
                 h[p, H_ET] += d_se
         if HIST:
@@ -431,7 +467,7 @@ def _make_pair(spec: ContactSpec, tangential: str):
             e_old = h[p, H_ET] if HIST else 0.0
             d_nd, d_td, d_fr, d_se = law_increments(
                 pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
-                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             released = e_old + d_se
         for k in range(WIDTH):
             h[p, k] = 0.0

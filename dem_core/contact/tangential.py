@@ -7,7 +7,13 @@ A tangential dashpot, when a scene has one, acts inside the cap (``cap_total_for
 scene asks for the paper's form, where it is added outside the cap.
 
 ``coulomb``: history-free Coulomb force regularised by the tangential dashpot,
-F_ct = -min(mu |F_cn|, Ct |v_t|) v_t / |v_t| (the paper's "maximum Coulomb force" model).
+F_ct = -min(mu |F_cn|, Ct |v_t|) v_t / |v_t|; below the cap it is a viscous law, and the work it
+does there is booked as tangential damping (sub-cap friction), not as sliding friction.
+``coulomb_paper``: the paper's Coulomb-only model as written ("only the maximum force obtained
+by Coulomb's law", no history): F_ct = -mu |F_cn| v_t / |v_t| for v_t != 0 and 0 at v_t = 0. It
+has no sticking state: a contact that should stick sees v_t reverse from step to step and the
+force flip with it (chatter), so its results depend on the time step (the paper's finding);
+every step of it is sliding and its work is friction.
 """
 import math
 from typing import NamedTuple
@@ -128,6 +134,18 @@ def coulomb_force(vtx, vty, vtz, ct, cap):
     return vtx * scale, vty * scale, vtz * scale, sliding
 
 
+@njit(**LEAF)
+def coulomb_kinetic_force(vtx, vty, vtz, cap):
+    """The paper's Coulomb-only force [N]: the full limit ``cap`` opposing the tangential
+    velocity, zero when it vanishes. Returns the force (3 floats) and whether it acts (sliding).
+    """
+    speed = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
+    if speed == 0.0:
+        return 0.0, 0.0, 0.0, False
+    scale = -cap / speed
+    return vtx * scale, vty * scale, vtz * scale, True
+
+
 class TangentialLaw(NamedTuple):
     """One row of the tangential-law registry (``TANGENTIAL_LAWS``).
 
@@ -139,6 +157,10 @@ class TangentialLaw(NamedTuple):
         it needs a damping factor Dt > 0, and its work is friction while the cap holds it and
         tangential damping below the cap
     summary : one line for listings and error messages
+    kinetic : the law's force is the full Coulomb limit opposing the tangential velocity
+        (``coulomb_kinetic_force``, the paper's Coulomb-only model): no history, no dashpot needed;
+        its work is friction (a tangential dashpot outside the cap, the paper's form, adds its
+        own share, booked as tangential damping)
 
     ``contact.model`` composes a row into the contact pass: a spring law gets the history
     slots of its spring (force and, with the ledger, stored energy) and the spring's slip and
@@ -151,6 +173,7 @@ class TangentialLaw(NamedTuple):
     stiffness: object
     viscous: bool
     summary: str
+    kinetic: bool = False
 
 
 TANGENTIAL_LAWS = {
@@ -158,6 +181,10 @@ TANGENTIAL_LAWS = {
     "coulomb": TangentialLaw(
         "coulomb", None, True,
         "history-free Coulomb force regularised by the tangential dashpot, -min(mu Fn, Ct |vt|) t"),
+    "coulomb_paper": TangentialLaw(
+        "coulomb_paper", None, False,
+        "the paper's Coulomb-only law: the full Coulomb force mu Fn opposing v_t, no history "
+        "(it chatters where a contact should stick, so it depends on dt)", kinetic=True),
     "mindlin": TangentialLaw(
         "mindlin", mindlin_stiffness, False,
         "Mindlin-Deresiewicz incremental spring, Kt = 8 G* sqrt(R* delta), capped by Coulomb"),
@@ -170,6 +197,12 @@ def tangential_law(name: str) -> TangentialLaw:
         return TANGENTIAL_LAWS[name]
     except (KeyError, TypeError):
         raise ValueError(f"tangential law {name!r}: expected one of {sorted(TANGENTIAL_LAWS)}") from None
+
+
+def history_free(name: str) -> bool:
+    """Whether the law is a history-free Coulomb law (regularised or the paper's)."""
+    law = tangential_law(name)
+    return law.viscous or law.kinetic
 
 
 def has_spring(name: str) -> bool:
