@@ -21,6 +21,8 @@ def _command_line(args) -> str:
         parts += ["--dpi", str(args.dpi)]
     if args.eager:
         parts.append("--eager")
+    for c in getattr(args, "compare", []):
+        parts += ["--compare", c]
     return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -68,6 +70,8 @@ def cmd_report(args):
         raise UsageError(f"--tolerance {args.tolerance}: must be a positive fraction")
     dirs = [p for p in args.runs if os.path.isdir(p) and not p.endswith(".nc")]
     if dirs:
+        if args.compare:
+            raise UsageError("--compare draws measured curves against run datasets (RUN.nc), not a sweep folder")
         folder = _sweep_folder(args)
         if folder is None:
             print("grainlab report: a folder must be one sweep folder (holding sweep.json, written by "
@@ -94,8 +98,15 @@ def cmd_report(args):
             _check_frame("--frame", args.frame, _frame_count(f))
     from postprocess.report import make_report
 
+    from postprocess.compare import read_measured
+
+    try:
+        measured = [read_measured(c) for c in args.compare]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     path = make_report(files, args.output, command=_command_line(args), frame=args.frame,
-                       tolerance=args.tolerance, dpi=args.dpi, chunks=None if args.eager else "lazy")
+                       tolerance=args.tolerance, dpi=args.dpi, chunks=None if args.eager else "lazy",
+                       compare=measured)
     print(f"report: {path}")
     return 0
 
@@ -137,6 +148,10 @@ def register(sub):
     p.add_argument("--tolerance", type=float, default=1e-3, help="closure tolerance of the verdict (default 1e-3)")
     p.add_argument("--dpi", type=int, default=110, help="resolution of the PNG figures (default 110)")
     p.add_argument("--eager", action="store_true", help="read the files into memory instead of lazily with dask")
+    p.add_argument("--compare", action="append", default=[], metavar="FILE.csv",
+                   help="a measured shear curve to draw against the runs (paper Fig. 3; repeatable): CSV "
+                        "with columns shear_strain_percent, stress_ratio and optionally "
+                        "vertical_strain_percent, '#' comments, '# label: NAME' (postprocess/compare.py)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("vtk", help="ParaView files (.vtp per frame + .pvd time series) of a run")

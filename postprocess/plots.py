@@ -105,6 +105,29 @@ def _abscissa(ds, sl_index=None, prefer_displacement=True):
     return (x if sl_index is None else x[sl_index]), lab
 
 
+def distinct_colors(n):
+    """n colours that are all different: the 10-colour cycle up to 10 curves, tab20 up to 20,
+    then evenly spaced hues (a 10-colour cycle gives curves 1 and 11 the same colour)."""
+    from matplotlib import colormaps
+
+    if n <= 10:
+        return [colormaps["tab10"](k) for k in range(n)]
+    if n <= 20:
+        return [colormaps["tab20"](k) for k in range(n)]
+    return [colormaps["hsv"](k / n) for k in range(n)]
+
+
+def positive_log_limits(values, pad=2.0):
+    """(low, high) for a log axis from the finite positive values only (None when there are
+    none): a zero or a floor such as 1e-300 must not stretch the axis over 300 decades."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    if not v.size:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    return lo / pad, hi * pad if hi > lo else lo * 10.0
+
+
 def _legend(ax, n_items, **kw):
     if n_items:
         ax.legend(fontsize="small", **kw)
@@ -195,6 +218,39 @@ def shear_response_figure(runs, labels=None):
     return fig
 
 
+def compare_figure(runs, measured, labels=None):
+    """Simulated runs against measured curves (paper Fig. 3): tau/sigma_n and the vertical
+    strain against the shear strain, lines for the runs, markers for each measurement
+    (``postprocess.compare.read_measured``)."""
+    dss = _as_list(runs)
+    labels = labels or [run_label(d, k) for k, d in enumerate(dss)]
+    fig, ax = _figure(1, 2, 11, 4.3)
+    n = 0
+    for d, lab in zip(dss, labels):
+        r = _shear.shear_response(d)
+        g = r.curve["gamma"].values * 100
+        ax[0, 0].plot(g, r.curve["stress_ratio"].values, lw=1.4, label=f"{lab} (simulation)")
+        if "epsilon_v" in r.curve:
+            ax[0, 1].plot(g, r.curve["epsilon_v"].values * 100, lw=1.4, label=f"{lab} (simulation)")
+        n += 1
+    for m, marker in zip(measured, "osD^v<>ph*"):
+        ax[0, 0].plot(m.gamma_percent, m.stress_ratio, marker, ms=4, ls="none", mfc="none",
+                      color="k", label=f"{m.label} (measured)")
+        if m.vertical_strain_percent is not None:
+            ax[0, 1].plot(m.gamma_percent, m.vertical_strain_percent, marker, ms=4, ls="none", mfc="none",
+                          color="k", label=f"{m.label} (measured)")
+        n += 1
+    ax[0, 0].set(xlabel="shear strain γ [%]", ylabel="stress ratio τ/σ_n [1]", title="stress ratio")
+    ax[0, 1].set(xlabel="shear strain γ [%]", ylabel="vertical strain ε_v [%] (dilation > 0)",
+                 title="vertical strain")
+    ax[0, 1].axhline(0.0, color="0.6", lw=0.6)
+    for a in ax[0]:
+        _plain(a)
+        _legend(a, n)
+    fig.suptitle("simulation against measurement (paper Fig. 3)")
+    return fig
+
+
 def wall_forces_figure(ds, against="auto"):
     """Every wall's force on the particles, one panel per component, one curve per wall (Fig. 5)."""
     ds = open_dataset(ds)
@@ -205,10 +261,11 @@ def wall_forces_figure(ds, against="auto"):
     fs, fl = si_scale(f[keep], "N")
     names = wall_names(ds)
     fig, ax = _figure(1, 3, 13, 4.6, sharex=True)
+    colors = distinct_colors(len(names))
     for c, comp in enumerate("xyz"):
         a = ax[0, c]
         for w, name in enumerate(names):
-            a.plot(x[keep], f[keep, w, c] * fs, lw=1, label=name)
+            a.plot(x[keep], f[keep, w, c] * fs, lw=1, color=colors[w], label=name)
         a.set(xlabel=xl, ylabel=f"F_{comp} of the wall on the particles [{fl}]", title=f"{comp} component")
         _plain(a)
     fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside right upper", fontsize="small", title="wall")
@@ -216,7 +273,10 @@ def wall_forces_figure(ds, against="auto"):
 
 
 def formula5_figure(ds):
-    """The ten Formula-5 terms of the upper and lower halves against the shear displacement (Fig. 5)."""
+    """The ten Formula-5 terms of the upper and lower halves against the shear displacement (Fig. 5).
+
+    Each curve is the term as it enters its half's sum, sign included (a curve labelled
+    "-F_ntr" is -F_ntr), so the curves of a half add up to its total (F_st, F_sb)."""
     ds = open_dataset(ds)
     f5 = _shear.formula5_terms(ds)
     idx = _shear.shear_samples(ds)
@@ -230,7 +290,8 @@ def formula5_figure(ds):
         for term, entry in table.items():
             walls, sign = _shear.formula5_entry(entry)
             if term in f5:
-                a.plot(x, f5[term].values[idx] * fs, lw=1, label=f"{'+' if sign > 0 else '-'}{term} ({walls[0]})")
+                a.plot(x, sign * f5[term].values[idx] * fs, lw=1,
+                       label=f"{'+' if sign > 0 else '-'}{term} ({walls[0]})")
                 n += 1
         if total in f5:
             a.plot(x, f5[total].values[idx] * fs, "k", lw=1.6, label=total)
@@ -330,13 +391,17 @@ def energy_terms_figure(ds, phase=None):
     flat = ax.ravel()
     over = flat[0]
     plotted = 0
-    for t in names:
+    colors = distinct_colors(len(names))
+    allv = []
+    for k, t in enumerate(names):
         v = np.abs(tr[t].values)
         if np.any(v > 0):
-            over.plot(x, np.where(v > 0, v, np.nan), lw=1, label=energy.symbol(t))
+            over.plot(x, np.where(v > 0, v, np.nan), lw=1, color=colors[k], label=energy.symbol(t))
+            allv.append(v)
             plotted += 1
     if plotted:
         over.set_yscale("log")
+        over.set_ylim(*positive_log_limits(np.concatenate(allv)))
     over.set(xlabel=xl, ylabel="abs(change) [J]", title="all terms, log scale")
     if plotted:
         over.legend(fontsize="x-small", ncol=2)
@@ -455,7 +520,12 @@ def energy_distribution_figure(emaps, fields=None, bins=30):
     fig, ax = _figure(1, 2, 12, 4.6)
     a, b = ax[0, 0], ax[0, 1]
     n = 0
+    empty = []
     for f in fields:
+        if not np.any(np.asarray(emaps.particles[f].values, dtype=float) > 0):
+            # no particle holds any: a histogram of zeros would be one box over the whole plot
+            empty.append(f.replace("dissipated_", "D: ").replace("_", " "))
+            continue
         counts, edges = emaps.distribution(f, bins=bins)
         if counts.sum():
             a.stairs(counts, edges, lw=1.2, label=f.replace("dissipated_", "D: ").replace("_", " "))
@@ -474,7 +544,10 @@ def energy_distribution_figure(emaps, fields=None, bins=30):
     b.plot([0, 100], [0, 100], color="0.6", lw=0.8, ls=":")
     if n:
         fig.legend(*a.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
-    fig.suptitle(f"distribution among the particles, frame {emaps.frame}")
+    title = f"distribution among the particles, frame {emaps.frame}"
+    if empty:
+        title += "\nzero for every particle (not drawn): " + ", ".join(empty)
+    fig.suptitle(title)
     return fig
 
 
@@ -583,9 +656,16 @@ def overlay_figure(runs, quantity, labels=None, phase=None):
                 a.plot(c["gamma"].values * 100, c[quantity].values * f, label=l)
         a.set(xlabel="shear strain γ [%]", ylabel=f"{name} [{lab}]")
     elif quantity == "closure_residual_relative":
+        allv = []
         for d, l in zip(dss, labels):
             b = energy.balance(d, phase)
-            a.semilogy(b.series["time"].values, np.maximum(b.series["residual_relative"].values, 1e-300), label=l)
+            r = np.abs(np.asarray(b.series["residual_relative"].values, dtype=float))
+            # a zero residual (the first sample) has no place on a log axis: left out
+            a.semilogy(b.series["time"].values, np.where(r > 0, r, np.nan), label=l)
+            allv.append(r)
+        lim = positive_log_limits(np.concatenate(allv) if allv else [])
+        if lim:
+            a.set_ylim(*lim)
         a.set(xlabel="time [s]", ylabel="abs(R) / energy exchanged [1]")
     else:
         trs = [energy.terms(d, phase) for d in dss]
@@ -605,7 +685,7 @@ def overlay_figure(runs, quantity, labels=None, phase=None):
     return fig
 
 
-__all__ = ["shear_response_figure", "wall_forces_figure", "formula5_figure", "shear_forces_figure",
+__all__ = ["shear_response_figure", "compare_figure", "wall_forces_figure", "formula5_figure", "shear_forces_figure",
            "work_energy_balance_figure", "energy_terms_figure", "external_work_figure", "energy_maps_figure",
            "energy_distribution_figure", "force_network_figure", "fabric_figure", "overlay_figure",
-           "text_overlaps", "save", "si_scale", "run_label"]
+           "text_overlaps", "save", "si_scale", "run_label", "distinct_colors", "positive_log_limits"]

@@ -149,7 +149,7 @@ def _shear_frames(ds, resp):
 
 
 def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=110, chunks="lazy",
-                labels=None, overlays=None):
+                labels=None, overlays=None, compare=()):
     """Write ``outdir/README.md`` and its PNG figures for one or several runs; returns the path.
 
     Parameters
@@ -165,6 +165,8 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
     overlays : quantities overlaid when there are several runs (default: tau, epsilon_v and
         stress_ratio for shear runs, every common energy term, dissipation, work and the
         relative closure residual ``closure``); see ``plots.overlay_figure``
+    compare : measured shear curves (CSV files, format in ``postprocess.compare``) drawn against
+        the shear runs (paper Fig. 3), with a table of peaks
     """
     if isinstance(paths, (str, os.PathLike)) or not isinstance(paths, (list, tuple)):
         paths = [paths]
@@ -300,6 +302,22 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
             else:
                 w.figure(lambda q=q: P.overlay_figure(dss, q, labels, phase=ph), f"overlay_{q}.png",
                          f"{q} since the start{' of shearing' if ph else ''}, all runs")
+    # -------- measurements (paper Fig. 3)
+    if compare:
+        from .compare import comparison_table, read_measured
+
+        measured = [m if not isinstance(m, (str, os.PathLike)) else read_measured(m) for m in compare]
+        sheared = [(d, l) for d, l in zip(dss, labels) if is_shear(d) and reached(d, "shear")]
+        w.add("## Against measurements", "",
+              "Measured curves given with `--compare` (format: `postprocess/compare.py`), markers, "
+              "against the shear runs, lines.", "")
+        if sheared:
+            runs, labs = [d for d, _l in sheared], [l for _d, l in sheared]
+            w.figure(lambda: P.compare_figure(runs, measured, labs), "compare_measured.png",
+                     "Stress ratio and vertical strain against shear strain, simulation and measurement (paper Fig. 3)")
+            w.add(comparison_table([_shear.shear_response(d) for d in runs], labs, measured), "")
+        else:
+            w.add("*No run reached its shear phase: there is nothing to compare with the measurements.*", "")
     w.add("## Summary", "", "| run | balance | verdict |", "|---|---|---|")
     w.add(*[f"| {l} | {p} | {'pass' if ok else 'FAIL'} |" for l, p, ok in verdicts])
     w.add("")

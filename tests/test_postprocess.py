@@ -241,3 +241,117 @@ def test_vtk_command(shear_file, tmp_path):
     assert main(["vtk", str(shear_file), "-o", str(tmp_path), "--frames", "-1"]) == 0
     assert (tmp_path / "run.pvd").exists() and len(list(tmp_path.glob("particles_*.vtp"))) == 1
     assert main(["vtk", str(tmp_path / "missing.nc"), "-o", str(tmp_path)]) == 2
+
+
+# ---------------------------------------------------------------- figure defects that stay fixed
+def test_every_wall_and_every_term_has_its_own_colour(shear):
+    fig = P.wall_forces_figure(shear)
+    names = energy.wall_names(shear)
+    assert len(names) > 10          # more walls than the default 10-colour cycle
+    colors = [tuple(line.get_color()) if not isinstance(line.get_color(), str) else line.get_color()
+              for line in fig.axes[0].get_lines()]
+    assert len(colors) == len(names) and len(set(colors)) == len(names)
+    over = P.energy_terms_figure(shear, "shear").axes[0]
+    term_colors = [str(line.get_color()) for line in over.get_lines()]
+    assert len(set(term_colors)) == len(term_colors)
+
+
+def test_formula5_curves_are_the_signed_terms_and_add_up_to_each_total(shear):
+    from postprocess import shear as S
+
+    fig = P.formula5_figure(shear)
+    f5 = S.formula5_terms(shear)
+    idx = S.shear_samples(shear)
+    scale, _unit = P.si_scale(np.concatenate([f5[k].values[idx] for k in f5.data_vars]), "N")
+    for a, table, total in ((fig.axes[0], S.FORMULA5_UPPER, "F_st"), (fig.axes[1], S.FORMULA5_LOWER, "F_sb")):
+        lines = {line.get_label(): np.asarray(line.get_ydata(), dtype=float) for line in a.get_lines()}
+        terms = [k for k in lines if k != total]
+        assert terms and total in lines
+        for label in terms:
+            name = label[1:].split(" ")[0]
+            sign = -1.0 if label.startswith("-") else 1.0
+            data = f5[name].values[idx]
+            # the legend's sign is the sign of the plotted data relative to the term
+            assert np.allclose(lines[label], sign * data * scale, rtol=1e-12, atol=0.0)
+        assert np.allclose(sum(lines[k] for k in terms), lines[total], rtol=1e-9,
+                           atol=1e-9 * np.max(np.abs(lines[total])))
+
+
+def test_log_axes_are_bound_by_the_data(shear):
+    fig = P.overlay_figure([shear, shear], "closure_residual_relative", ["a", "b"])
+    a = fig.axes[0]
+    r = np.abs(energy.balance(shear).series["residual_relative"].values)
+    r = r[r > 0]
+    lo, hi = a.get_ylim()
+    assert np.isfinite(lo) and np.isfinite(hi)
+    assert r.min() / 10 <= lo <= r.min() and r.max() <= hi <= 10 * r.max()
+    over = P.energy_terms_figure(shear, "shear").axes[0]
+    v = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in over.get_lines()])
+    v = v[np.isfinite(v) & (v > 0)]
+    lo, hi = over.get_ylim()
+    assert v.min() / 10 <= lo <= v.min() and v.max() <= hi <= 10 * v.max()
+
+
+def test_a_field_that_is_zero_everywhere_is_named_not_drawn(shear):
+    m = energy.maps(shear, frame=-1, phase="shear")
+    field = m.fields[0]
+    m.particles[field] = m.particles[field] * 0.0
+    fig = P.energy_distribution_figure(m)
+    hist = fig.axes[0]
+    drawn = [p.get_label() for p in hist.patches]
+    label = field.replace("dissipated_", "D: ").replace("_", " ")
+    assert label not in drawn and len(drawn) == sum(
+        1 for f in m.fields if np.any(np.asarray(m.particles[f].values) > 0))
+    assert label in fig._suptitle.get_text()
+
+
+# ---------------------------------------------------------------- measured curves (paper Fig. 3)
+def _measured_csv(path, shear, label="bench test", shift=0.0):
+    """A 'measurement': the synthetic run's own curve, every 5th point and its peak, stress ratio
+    shifted."""
+    r = postprocess.shear_response(shear).curve
+    keep = np.union1d(np.arange(0, r["gamma"].size, 5), [int(np.argmax(r["stress_ratio"].values))])
+    g = r["gamma"].values[keep] * 100
+    sr = r["stress_ratio"].values[keep] * (1.0 + shift)
+    ev = r["epsilon_v"].values[keep] * 100
+    rows = "\n".join(f"{a:.9g},{b:.9g},{c:.9g}" for a, b, c in zip(g, sr, ev))
+    path.write_text(f"# label: {label}\n# a comment\nshear_strain_percent,stress_ratio,vertical_strain_percent\n{rows}\n")
+    return path
+
+
+def test_report_compares_runs_with_a_measured_curve(shear_file, shear, tmp_path):
+    from grainlab.cli import main
+    from postprocess.compare import read_measured
+
+    csv_path = _measured_csv(tmp_path / "lab.csv", shear, shift=0.10)
+    m = read_measured(csv_path)
+    assert m.label == "bench test" and m.vertical_strain_percent is not None
+    sim_peak = postprocess.shear_response(shear).values["stress_ratio_peak"]
+    assert m.peak[0] == pytest.approx(1.10 * sim_peak, rel=1e-6)      # the peak row is kept
+    out = tmp_path / "report"
+    assert main(["report", str(shear_file), "-o", str(out), "--compare", str(csv_path)]) == 0
+    text = (out / "README.md").read_text()
+    assert "## Against measurements" in text and "--compare" in text
+    assert (out / "compare_measured.png").stat().st_size > 5000
+    # the table's peak difference: the simulation is 1/1.1 of the 'measurement'
+    line = [l for l in text.splitlines() if "peak difference" in l][0]
+    assert float(line.split("|")[3].strip().rstrip("%").strip()) == pytest.approx((1 / 1.10 - 1) * 100, abs=0.05)
+    fig = P.compare_figure([shear], [m], ["run"])
+    markers = [l for l in fig.axes[0].get_lines() if l.get_linestyle() in ("None", "none")]
+    assert len(markers) == 1 and len(markers[0].get_xdata()) == len(m.gamma_percent)
+
+
+@pytest.mark.parametrize("content, message", [
+    ("stress_ratio\n0.1\n0.2\n", "lacks column(s) shear_strain_percent"),
+    ("shear_strain_percent,stress_ratio\n0,0.1\n1,abc\n", "line 3, column stress_ratio: 'abc' is not a number"),
+    ("shear_strain_percent,stress_ratio\n2,0.1\n1,0.2\n", "decreases"),
+    ("shear_strain_percent,stress_ratio\n0,0.1\n", "at least two data rows"),
+])
+def test_a_bad_measured_curve_gets_one_clear_line(shear_file, tmp_path, capsys, content, message):
+    from grainlab.cli import main
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text(content)
+    assert main(["report", str(shear_file), "-o", str(tmp_path / "r"), "--compare", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and "bad.csv" in err[0]
