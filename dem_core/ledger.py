@@ -44,6 +44,12 @@ LONG_NAME = {
     "work_boundary": "work done by all walls on the particles (cumulative)",
 }
 
+# the cumulative terms booked per wall too (solver order: the kernel's per-wall columns), so
+# that each splits into sphere-sphere and sphere-wall parts; rolling friction is applied per
+# particle, not per contact, and has no wall part
+WALL_DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
+                    "dissipated_sliding_friction", "tangential_spring_residue")
+
 # per-particle dissipation columns (solver order) -> term
 PARTICLE_DISSIPATION = ("dissipated_normal_damping", "dissipated_tangential_damping",
                         "dissipated_sliding_friction", "dissipated_rolling_friction",

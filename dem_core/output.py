@@ -22,7 +22,7 @@ import netCDF4
 import numpy as np
 
 from . import __version__, parts
-from .ledger import KIND, LONG_NAME, PARTICLE_DISSIPATION, TERMS
+from .ledger import KIND, LONG_NAME, PARTICLE_DISSIPATION, TERMS, WALL_DISSIPATION
 
 F8, I4, I1 = "f8", "i4", "i1"
 
@@ -87,6 +87,9 @@ SCHEMA = {
 }
 for _t in TERMS:
     SCHEMA[f"energy_{_t}"] = (("time",), "J", LONG_NAME[_t], F8)
+for _t in WALL_DISSIPATION:
+    SCHEMA[f"wall_{_t}"] = (("time", "wall"), "J",
+                            f"the part of each wall's contacts in {LONG_NAME[_t]}", F8)
 for _t in PARTICLE_DISSIPATION:
     SCHEMA[f"particle_{_t}"] = (("frame", "particle"), "J",
                                 f"per-particle share of {LONG_NAME[_t]}", F8)
@@ -282,6 +285,8 @@ class RunWriter:
         }
         for t in TERMS:
             row[f"energy_{t}"] = e[t]
+        for k, t in enumerate(WALL_DISSIPATION):
+            row[f"wall_{t}"] = W.dissipation[:, k].copy()
         for name in self.extra_time:
             row[name] = (extra or {}).get(name, np.nan)
         self.log.append(row)

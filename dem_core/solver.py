@@ -31,9 +31,10 @@ from . import watchdog as wd
 from ._config import KERNEL
 from .contact.geometry import wall_overlap
 from .contact.tangential import TANGENTIAL_LAWS, has_spring
-from .contact.model import (D_I, D_J, D_MAX_OVERLAP, L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALLACC, P_E,
-                            R_FN, R_FT, R_OVERLAP, R_SLIDING, W_FEL, W_FN, W_FT, W_K, W_NC,
+from .contact.model import (D_I, D_J, D_MAX_OVERLAP, L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALL_DISS, N_WALLACC, P_E,
+                            R_FN, R_FT, R_OVERLAP, R_SLIDING, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC,
                             ContactSpec, build_contact_pass)
+from .ledger import WALL_DISSIPATION
 from .errors import GrainlabWarning, SceneError, SimulationError
 from .threads import available_cores, choose_threads  # noqa: F401 - available_cores is API
 from .integrate import integrators, reduce_chunks, servo_velocities
@@ -107,6 +108,7 @@ class WallState(NamedTuple):
     servo_bias: np.ndarray
     work: np.ndarray
     impulse: np.ndarray
+    dissipation: np.ndarray
 
 
 class Work(NamedTuple):
@@ -256,6 +258,11 @@ def _wall_loads(W, acc_wall, dt):
             W.impulse[w, k] += 0.5 * (W.force[w, k] + f_new) * dt
             W.force[w, k] = f_new
         W.work[w] += work
+        for k in range(W.dissipation.shape[1]):
+            d = 0.0
+            for c in range(n_chunks):
+                d += acc_wall[c, w, W_DISS + k]
+            W.dissipation[w, k] += d
 
 
 def _positive(field, value, default, allow_inf=False):
@@ -491,7 +498,7 @@ class Simulation:
             force=np.zeros((nw, 3)), force_normal=np.zeros((nw, 3)),
             force_tangential=np.zeros((nw, 3)), stiffness=np.zeros(nw), contacts=np.zeros(nw),
             elastic_load=np.zeros(nw), servo_bias=np.zeros(nw), work=np.zeros(nw),
-            impulse=np.zeros((nw, 3)))
+            impulse=np.zeros((nw, 3)), dissipation=np.zeros((nw, N_WALL_DISS)))
         self.wall_index = {w.name: k for k, w in enumerate(self.walls)}
         wd.check_inside(self, during_run=False)
         hw = self.spec.history_width
@@ -878,6 +885,10 @@ class Simulation:
             "dissipated_rolling_friction": float(K.glob[0]),
             "work_boundary": float(self.W.work.sum()),
         }
+        # the sphere-wall part of each contact term (the rest is sphere-sphere)
+        wall_part = self.W.dissipation.sum(axis=0)
+        for k, t in enumerate(WALL_DISSIPATION):
+            e[f"wall_{t}"] = float(wall_part[k])
         e["max_approach_speed"] = self.max_approach_speed
         e["steps_per_contact"] = self.steps_per_contact
         e["contacts"] = int(st[2])
@@ -1037,6 +1048,7 @@ def checkpoint(sim) -> dict:
         # the cumulative ledger, so a continued run books from where this one stopped
         "ledger": sim.K.ledger.sum(axis=0), "ledger_global": sim.K.glob.copy(),
         "wall_work": W.work.copy(), "wall_impulse": W.impulse.copy(),
+        "wall_dissipation": W.dissipation.copy(),
         "particle_dissipation": sim.K.dissipation.sum(axis=0)[order],
         "roll_torque": P.roll_torque[order].copy(),
         "initial_energies": json.dumps(sim.initial),
@@ -1114,9 +1126,17 @@ def restore(sim, ck: dict) -> None:
         col = old_slots["tangential_spring_energy"][0]
         K.ledger[0, L_SEPARATION] += sum(float(np.sum(ck[k][:, col])) for k in ("pair_history", "wall_pair_history")
                                          if len(ck[k]))
+        switched_wall_energy = np.zeros(W.dissipation.shape[0])
+        if len(ck["wall_pair_history"]):
+            np.add.at(switched_wall_energy, ck["wall_pair_key"][:, 1], ck["wall_pair_history"][:, col])
+    else:
+        switched_wall_energy = 0.0
     K.glob[...] = ck["ledger_global"]
     W.work[...] = ck["wall_work"]
     W.impulse[...] = ck["wall_impulse"]
+    # checkpoints older than the per-wall split restart it at zero
+    W.dissipation[...] = ck["wall_dissipation"] if "wall_dissipation" in ck else 0.0
+    W.dissipation[:, WALL_DISSIPATION.index("tangential_spring_residue")] += switched_wall_energy
     K.dissipation[...] = 0.0
     K.dissipation[0][inv] = ck["particle_dissipation"]
     sim._initial_forces()

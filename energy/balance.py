@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._io import open_dataset
-from .terms import label, symbol, term_kinds, terms
+from .terms import contact_split, label, symbol, term_kinds, terms
 
 _SIGN = {"work": +1.0, "state": -1.0, "dissipation": -1.0, "model": -1.0}
 
@@ -101,7 +101,8 @@ def balance(ds, phase=None, tolerance: float = 1e-3) -> Balance:
     Returns
     -------
     Balance with ``table`` (per term: start, end, change, share of the work and of the
-    dissipation; per wall the work it did), ``summary`` (``work``, ``state_change``,
+    dissipation; per wall the work it did; each contact term's sphere-sphere, sphere-wall and
+    per-wall parts, from ``contact_split``), ``summary`` (``work``, ``state_change``,
     ``dissipation``, ``residual`` at the end, ``residual_max_abs``, ``residual_relative_work``
     = |R|/|W|, ``residual_relative_dissipation`` = |R|/D, ``residual_relative`` =
     max|R|/scale, ``scale``, ``stored_difference`` = max |R - stored R|, ``stored_consistent``,
@@ -194,6 +195,23 @@ def balance(ds, phase=None, tolerance: float = 1e-3) -> Balance:
                          "end [J]": float(raw[k] + ww[-1, k]), "change [J]": float(ww[-1, k]),
                          "share of work": float(ww[-1, k]) / W if W != 0 else float("nan"),
                          "share of dissipation": float("nan")})
+    split = contact_split(ds, phase)
+    for term in ([] if split is None else split.attrs["terms"].split(", ")):
+        total = float(tr[term].values[-1])
+        if total == 0.0:
+            continue
+        kind = kinds[term]
+        parts = [("sphere-sphere", "spheres", float(split[f"{term}_spheres"].values[-1])),
+                 ("sphere-wall, all walls", "walls", float(split[f"{term}_walls"].values[-1]))]
+        per_wall = np.asarray(split[f"{term}_wall"].values[-1], dtype=float)
+        parts += [(f"wall {name}", f"wall:{name}", float(v)) for name, v in zip(split["wall"].values, per_wall)
+                  if v != 0.0]
+        for text, key, change in parts:
+            rows.append({"term": f"{label(term)}: {text}", "name": f"{term}:{key}",
+                         "symbol": f"{symbol(term)}[{key}]", "kind": f"{kind} (part of {symbol(term)})",
+                         "start [J]": float("nan"), "end [J]": float("nan"), "change [J]": change,
+                         "share of work": change / W if W != 0 else float("nan"),
+                         "share of dissipation": change / D if (kind == "dissipation" and D != 0) else float("nan")})
     table = pd.DataFrame(rows)
     denom = np.maximum(np.maximum(np.abs(work), diss), scale if scale > 0 else 1e-300)
     series = xr.Dataset(

@@ -175,6 +175,44 @@ def check_wall_work(ds) -> float:
     return float(np.max(np.abs(w - total))) if w.size else 0.0
 
 
+def contact_split(ds, phase=None):
+    """Each contact term split into its sphere-sphere and sphere-wall parts [J].
+
+    The solver books the part of a term that the contacts with each wall produce in
+    ``wall_<term>(time, wall)`` (normal and tangential damping, sliding friction, the spring
+    residue; rolling friction acts per particle and has no wall part). Returns an
+    ``xarray.Dataset`` over (time) and (time, wall), measured from the phase's first sample:
+    ``<term>_wall`` (time, wall), ``<term>_walls`` = their sum, ``<term>_spheres`` = the term
+    minus its wall part, for every term the dataset splits; None when it splits none (a dataset
+    written before the split, or without the ledger).
+    """
+    import xarray as xr
+
+    ds = open_dataset(ds)
+    kinds = term_kinds(ds)
+    split = [t for t in kinds if f"wall_{t}" in ds and ds[f"wall_{t}"].dims == ("time", "wall")]
+    if not split:
+        return None
+    k0 = phase_start(ds, phase)
+    sl = slice(k0, None)
+    t = np.asarray(ds["time"].values[sl], dtype=float)
+    out = xr.Dataset(coords={"time": ("time", t, {"units": "s"}), "wall": ("wall", wall_names(ds))})
+    for term in split:
+        total = np.asarray(ds[f"energy_{term}"].values[sl], dtype=float)
+        per_wall = np.asarray(ds[f"wall_{term}"].values[sl], dtype=float)
+        if t.size:
+            total = total - total[0]
+            per_wall = per_wall - per_wall[0]
+        walls = per_wall.sum(axis=1)
+        out[f"{term}_wall"] = (("time", "wall"), per_wall,
+                               {"units": "J", "long_name": f"{label(term)}: contacts with each wall"})
+        out[f"{term}_walls"] = ("time", walls, {"units": "J", "long_name": f"{label(term)}: sphere-wall contacts"})
+        out[f"{term}_spheres"] = ("time", total - walls,
+                                  {"units": "J", "long_name": f"{label(term)}: sphere-sphere contacts"})
+    out.attrs["terms"] = ", ".join(split)
+    return out
+
+
 def boundary_work_split(ds, phase=None):
     """Work of each wall split into its normal-force and tangential-force parts [J].
 

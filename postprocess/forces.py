@@ -175,14 +175,21 @@ def wall_forces(ds):
     return out
 
 
-def formula5_from_walls(ds):
+def formula5_from_walls(ds, part="total"):
     """F_st and F_sb [N] recomputed from the per-wall forces (a cross-check of the stored
     Formula-5 series): F_st = sum over the upper walls of F^x, F_sb = -sum over the lower
     walls, with F the force of the wall on the particles. Upper / lower walls (pieces: a wall
-    and its rim) are those the Formula-5 tables name; None when the dataset has none of them."""
+    and its rim) are those the Formula-5 tables name; None when the dataset has none of them.
+    ``part``: "total" (default), or "normal" / "tangential" for the contribution of the walls'
+    normal-contact forces or of their friction alone (the two add up to the total)."""
     ds = open_dataset(ds)
     names = wall_names(ds)
-    f = -np.asarray(ds["wall_force"].values, dtype=float)[:, :, 0]
+    var = {"total": "wall_force", "normal": "wall_force_normal", "tangential": "wall_force_tangential"}
+    if part not in var:
+        raise ValueError(f"part must be one of {tuple(var)}, got {part!r}")
+    if var[part] not in ds:
+        return None
+    f = -np.asarray(ds[var[part]].values, dtype=float)[:, :, 0]
     from .shear import formula5_entry
 
     def members(table):

@@ -128,6 +128,12 @@ def positive_log_limits(values, pad=2.0):
     return lo / pad, hi * pad if hi > lo else lo * 10.0
 
 
+def _since(tr):
+    """'over the whole run' or 'since the start of <phase>' for a ``energy.terms`` result."""
+    phase = tr.attrs.get("phase", "whole run")
+    return "over the whole run" if phase == "whole run" else f"since the start of {phase}"
+
+
 def _legend(ax, n_items, **kw):
     if n_items:
         ax.legend(fontsize="small", **kw)
@@ -313,11 +319,22 @@ def shear_forces_figure(ds):
     keys = [k for k in ("F_st", "F_sb", "normal_force") if k in c]
     fs, fl = si_scale(np.concatenate([c[k].values for k in keys]), "N")
     lab = {"F_st": "F_st (upper half)", "F_sb": "F_sb (lower half)", "normal_force": "normal force on the cap"}
+    color = {"F_st": "tab:blue", "F_sb": "tab:orange", "normal_force": "tab:green"}
     for k in keys:
-        ax[0, 0].plot(x, c[k].values * fs, label=lab[k])
+        ax[0, 0].plot(x, c[k].values * fs, color=color[k], label=lab[k])
+    # the paper's Fig. 6 point: how much of the force that drives the upper half, and of the
+    # force that holds the lower half, is friction on the box walls
+    parts = _forces.formula5_from_walls(ds, part="tangential")
+    n = len(keys)
+    if parts is not None:
+        idx = _shear.shear_samples(ds)
+        for k in ("F_st", "F_sb"):
+            ax[0, 0].plot(x, parts[k][idx] * fs, ":", lw=1.4, color=color[k],
+                          label=f"wall-friction part of {k}")
+            n += 1
     ax[0, 0].set(xlabel="shear displacement u [mm]", ylabel=f"force [{fl}]",
-                 title="shear forces (Formula 5) and normal force")
-    _legend(ax[0, 0], len(keys))
+                 title="shear forces (Formula 5), their wall-friction parts and the normal force")
+    _legend(ax[0, 0], n)
     if "F_st" in c and "F_sb" in c:
         d = c["F_st"].values - c["F_sb"].values
         series = [d] + ([c["momentum_rate_x"].values] if "momentum_rate_x" in c else [])
@@ -414,7 +431,7 @@ def energy_terms_figure(ds, phase=None):
         _plain(a)
     for a in flat[n:]:
         a.set_visible(False)
-    fig.suptitle(f"energy terms since the start of {tr.attrs['phase']}")
+    fig.suptitle(f"energy terms {_since(tr)}")
     return fig
 
 
@@ -430,9 +447,10 @@ def external_work_figure(ds, phase=None):
     s, lab = si_scale(np.concatenate([W, ww.ravel()]), "J")
     ax[0, 0].plot(x, W * s, "k", lw=2, label="total W_b")
     n = 1
+    wall_colors = distinct_colors(ww.shape[1])
     for k, name in enumerate(tr["wall"].values if "wall" in tr.coords else []):
         if np.any(ww[:, k] != 0):
-            ax[0, 0].plot(x, ww[:, k] * s, lw=1, color=f"C{k % 10}", label=f"wall {name}")
+            ax[0, 0].plot(x, ww[:, k] * s, lw=1, color=wall_colors[k], label=f"wall {name}")
             n += 1
     ax[0, 0].set(xlabel=xl, ylabel=f"work [{lab}]", title="work of the walls (ledger)")
     _legend(ax[0, 0], n)
@@ -445,7 +463,7 @@ def external_work_figure(ds, phase=None):
         big = float(np.max(np.abs(vals))) if vals.size else 0.0
         for k, name in enumerate(split["wall"].values):
             if np.any(split["sampled_total"].values[:, k] != 0):
-                color = f"C{k % 10}"
+                color = wall_colors[k] if k < len(wall_colors) else "k"
                 a.plot(x, split["normal"].values[:, k] * s2, lw=1, color=color, label=f"{name}: normal")
                 if np.max(np.abs(split["tangential"].values[:, k])) > 0.01 * big:
                     a.plot(x, split["tangential"].values[:, k] * s2, "--", lw=1, color=color,
@@ -463,52 +481,162 @@ def external_work_figure(ds, phase=None):
     return fig
 
 
+def contact_split_figure(ds, phase=None, min_share=0.01):
+    """Where friction dissipates: sphere-sphere against sphere-wall contacts (the paper's
+    Fig. 6 and 8 argument). Left: the sliding-friction dissipation since the start of ``phase``,
+    stacked, sphere-sphere and each wall holding at least ``min_share`` of the walls' part (the
+    others together); right: the share of the walls in each contact term at the end."""
+    ds = open_dataset(ds)
+    split = energy.contact_split(ds, phase)
+    if split is None:
+        raise ValueError("the dataset does not split its contact terms between spheres and walls "
+                         "(written before grainlab kept the per-wall ledger, or with the ledger off)")
+    tr = energy.terms(ds, phase)
+    x, xl = _energy_x(ds, tr)
+    names = split.attrs["terms"].split(", ")
+    fig, ax = _figure(1, 2, 12, 4.6, width_ratios=[3, 2])
+    a = ax[0, 0]
+    term = "dissipated_sliding_friction" if "dissipated_sliding_friction" in names else names[0]
+    per_wall = split[f"{term}_wall"].values
+    walls_total = float(abs(split[f"{term}_walls"].values[-1])) if x.size else 0.0
+    layers = [("sphere-sphere", split[f"{term}_spheres"].values)]
+    big = [k for k in range(per_wall.shape[1]) if walls_total > 0 and abs(per_wall[-1, k]) >= min_share * walls_total]
+    rest = [k for k in range(per_wall.shape[1]) if k not in big]
+    layers += [(f"wall {split['wall'].values[k]}", per_wall[:, k]) for k in big]
+    if rest and np.any(per_wall[:, rest] != 0):
+        layers.append((f"{len(rest)} other walls", per_wall[:, rest].sum(axis=1)))
+    s, lab = si_scale(np.sum([v for _l, v in layers], axis=0), "J")
+    colors = ["0.55"] + distinct_colors(len(layers) - 1)
+    a.stackplot(x, *[v * s for _l, v in layers], labels=[l for l, _v in layers], colors=colors, alpha=0.85)
+    a.set(xlabel=xl, ylabel=f"{energy.symbol(term)} since the start [{lab}]",
+          title=f"{term.replace('dissipated_', '').replace('_', ' ')}: between spheres and on each wall")
+    _plain(a)
+    _legend(a, len(layers), loc="upper left")
+    b = ax[0, 1]
+    rows = []
+    for t in names:
+        total = float(tr[t].values[-1]) if x.size else 0.0
+        if total != 0.0:
+            rows.append((energy.symbol(t), float(split[f"{t}_walls"].values[-1]) / total))
+    if rows:
+        y = np.arange(len(rows))
+        share = np.array([r[1] for r in rows])
+        b.barh(y, 1.0 - share, color="0.55", label="sphere-sphere")
+        b.barh(y, share, left=1.0 - share, color="tab:red", label="sphere-wall")
+        for k, v in enumerate(share):
+            b.text(1.0 - share[k] / 2 if v > 0.12 else 1.0 - v - 0.02, k, f"{v:.0%}",
+                   ha="center" if v > 0.12 else "right", va="center", fontsize="small",
+                   color="white" if v > 0.12 else "k")
+        b.set_yticks(y, [r[0] for r in rows])
+        b.set_xlim(min(0.0, float((1.0 - share).min())), max(1.0, float(share.max())))
+        _legend(b, 2, loc="lower left")
+    else:
+        b.text(0.5, 0.5, "no contact term changed", transform=b.transAxes, ha="center", va="center")
+    b.set(xlabel="share of the term", title="share of the walls in each contact term")
+    fig.suptitle(f"dissipation by contact kind, {_since(tr)}")
+    return fig
+
+
+def grain_size_figure(ds):
+    """Grain-size distribution (the paper's Fig. 11): percent finer by mass against the
+    diameter on a log axis, the target grading a poly-disperse box was generated from, and
+    D10, D50, D60 and Cu."""
+    from .grading import grain_size
+
+    g = grain_size(ds)
+    fig, ax = _figure(1, 1, 7.0, 4.6)
+    a = ax[0, 0]
+    d = g.diameter * 1e3
+    lower = np.concatenate([[0.0], g.percent_finer[:-1]])
+    # the curve as a sieve sees it: each sphere adds its mass at its diameter
+    xs = np.ravel(np.column_stack([d, d]))
+    ys = np.ravel(np.column_stack([lower, g.percent_finer]))
+    a.plot(xs, ys, lw=1.6, color="tab:blue", label=f"the sample ({g.n_particle} spheres)")
+    if g.target_diameter is not None:
+        a.plot(g.target_diameter * 1e3, g.target_percent, "o--", color="k", ms=4, lw=1,
+               label="target grading of the scene")
+    for key, ls in (("D10", ":"), ("D50", "--"), ("D60", "-.")):
+        v = g.characteristic[key] * 1e3
+        a.axvline(v, color="0.5", ls=ls, lw=0.9, label=f"{key} = {v:.3g} mm")
+    if d[-1] > d[0]:
+        a.set_xscale("log")
+        a.set_xlim(d[0] / 1.1, d[-1] * 1.1)
+    else:
+        a.set_xlim(d[0] * 0.8, d[0] * 1.2)
+    a.set_ylim(0, 100)
+    a.set(xlabel="diameter d [mm]", ylabel="percent finer by mass [%]",
+          title=f"grain-size distribution: Cu = D60/D10 = {g.uniformity:.3g}")
+    _legend(a, 5, loc="upper left")
+    return fig
+
+
 # ------------------------------------------------------------------ maps (Fig. 9, 14)
-def energy_maps_figure(emaps, fields=None):
-    """Per-particle energies binned in the x-z plane (Fig. 9 / 14), log colour scale, with the
-    shear band (dashed) on the dissipation panels and the dissipation profile along z."""
+def energy_maps_figure(emaps, fields=None, max_columns=3):
+    """Per-particle energies binned in the x-z plane (Fig. 9 / 14), with the shear band (dashed)
+    on the dissipation panels and the dissipation profile along z.
+
+    Kinetic and elastic energy span decades from particle to particle and are drawn on a log
+    colour scale; the dissipation fields on a linear one from zero, where the shear band stands
+    out (a log scale makes a band that holds half the dissipation in a third of the height look
+    uniform). Fields that are zero everywhere get no panel; the title names them."""
+    from matplotlib.colors import Normalize
+
     fields = fields or emaps.fields
-    n = len(fields) + (1 if emaps.band is not None else 0)
-    ncol = min(4, n)
-    nrow = math.ceil(n / ncol)
     g = emaps.grid
+    shown = [f for f in fields if np.any(np.asarray(g[f].values, dtype=float) > 0)]
+    empty = [f for f in fields if f not in shown]
+    n = len(shown) + (1 if emaps.band is not None else 0)
+    ncol = max(1, min(max_columns, n))
+    nrow = max(1, math.ceil(n / ncol))
     xe, ze = np.asarray(g.attrs["x_edges"]) * 1e3, np.asarray(g.attrs["z_edges"]) * 1e3
     aspect = (ze[-1] - ze[0]) / max(xe[-1] - xe[0], 1e-12)
-    h_ax = min(3.2 * aspect, 5.0)           # the panel's data box [in], equal aspect
-    w_ax = h_ax / aspect
-    fig, ax = _figure(nrow, ncol, (w_ax + 2.6) * ncol, (h_ax + 1.2) * nrow + 0.5)
+    w_ax = 3.0 if aspect <= 1 else 3.0 / aspect     # the panel's data box [in], equal aspect
+    h_ax = w_ax * aspect
+    fig, ax = _figure(nrow, ncol, (w_ax + 1.5) * ncol, (h_ax + 1.0) * nrow + 0.6)
     flat = ax.ravel()
-    for a, f in zip(flat, fields):
+    for a, f in zip(flat, shown):
         v = np.asarray(g[f].values, dtype=float)
         pos = v[v > 0]
-        if pos.size:
-            norm = LogNorm(vmin=max(pos.min(), pos.max() * 1e-6), vmax=pos.max())
-            im = a.pcolormesh(xe, ze, np.where(v > 0, v, np.nan), norm=norm, cmap="viridis")
-            cb = fig.colorbar(im, ax=a)
-            cb.set_label("energy per bin [J]")
+        dissipation = f.startswith("dissipated")
+        if dissipation:
+            s, lab = si_scale(pos, "J")
+            norm, cmap, data = Normalize(vmin=0.0, vmax=float(pos.max()) * s), "inferno", v * s
+            if "count" in g:        # bins that hold no particle are no data, not zero
+                data = np.where(np.asarray(g["count"].values) > 0, data, np.nan)
         else:
-            a.text(0.5, 0.5, "zero everywhere", transform=a.transAxes, ha="center", va="center", fontsize="small")
+            lab = "J"
+            norm = LogNorm(vmin=max(pos.min(), pos.max() * 1e-4), vmax=pos.max())
+            cmap, data = "viridis", np.where(v > 0, v, np.nan)
+        im = a.pcolormesh(xe, ze, data, norm=norm, cmap=cmap)
+        cb = fig.colorbar(im, ax=a, shrink=0.9)
+        cb.set_label(f"per bin [{lab}]" + ("" if dissipation else ", log"))
         a.set_xlim(xe[0], xe[-1])
         a.set_ylim(ze[0], ze[-1])
-        if emaps.band is not None and f.startswith("dissipated"):
+        if emaps.band is not None and dissipation:
             for zz in (emaps.band.z_low, emaps.band.z_high):
-                a.axhline(zz * 1e3, color="w", ls="--", lw=1)
+                a.axhline(zz * 1e3, color="c", ls="--", lw=1)
         a.set(xlabel="x [mm]", ylabel="z [mm]", title=f.replace("dissipated_", "D: ").replace("_", " "))
+        a.title.set_fontsize("medium")
         a.set_aspect("equal", adjustable="box")
     if emaps.band is not None:
-        a = flat[len(fields)]
+        a = flat[len(shown)]
         b = emaps.band
         s, lab = si_scale(b.profile, "J/m")
         a.plot(b.profile * s, b.profile_z * 1e3, color="tab:red")
         a.axhspan(b.z_low * 1e3, b.z_high * 1e3, color="tab:red", alpha=0.15,
-                  label=f"band: {b.fraction:.0%} of D in {b.thickness * 1e3:.2f} mm")
+                  label=f"band: {b.fraction:.0%} of D\nin {b.thickness * 1e3:.2f} mm")
         a.set(xlabel=f"dissipation per height [{lab}]", ylabel="z [mm]", title="dissipation profile")
+        a.title.set_fontsize("medium")
         _legend(a, 1, loc="lower right")
         _plain(a)
     for a in flat[n:]:
         a.set_visible(False)
     ph = "" if emaps.baseline_frame is None else f", dissipation since frame {emaps.baseline_frame}"
-    fig.suptitle(f"energies among the particles at frame {emaps.frame} (t = {emaps.time:.4g} s{ph})")
+    title = f"energies among the particles at frame {emaps.frame} (t = {emaps.time:.4g} s{ph})"
+    if empty:
+        title += "\nzero everywhere, not drawn: " + ", ".join(f.replace("dissipated_", "D: ").replace("_", " ")
+                                                               for f in empty)
+    fig.suptitle(title, fontsize="medium")
     return fig
 
 
@@ -552,32 +680,83 @@ def energy_distribution_figure(emaps, fields=None, bins=30):
 
 
 # ------------------------------------------------------------------ forces (Fig. 10, 16)
-def force_network_figure(ds, frames=None, displacements=None, include_walls=True, max_width=4.0, slab=None):
-    """Force network in the x-z plane at chosen frames or shear displacements [m]; line width
-    proportional to the normal force, on one scale for all panels; sliding contacts in red."""
+def network_slab(ds, frame=-1, diameters=2.0):
+    """(lo, hi) [m] along y of the slab the force network draws: ``diameters`` mean diameters
+    about the middle of the sample at ``frame`` (the whole sample when it is thinner)."""
+    ds = open_dataset(ds)
+    k = frame_index(ds, frame)
+    y = np.asarray(ds["position"].isel(frame=k).values, dtype=float)[:, 1]
+    radius = np.asarray(ds["radius"].values, dtype=float)
+    d = 2.0 * float(np.mean(radius)) if radius.size else 0.0
+    lo, hi = float(np.min(y - radius)), float(np.max(y + radius))
+    mid, half = 0.5 * (lo + hi), 0.5 * diameters * d
+    if hi - lo <= 2.0 * half:
+        return lo, hi
+    return mid - half, mid + half
+
+
+def force_network_figure(ds, frames=None, displacements=None, include_walls=True, max_width=4.0,
+                         slab="auto", strong=True):
+    """Force network in the x-z plane at chosen frames or shear displacements [m] (Fig. 10 / 16).
+
+    A projection of the whole 3-D sample on one plane cannot be read, so by default only a slab
+    along y is drawn (``slab="auto"``: two mean diameters about the middle, ``network_slab``; a
+    (lo, hi) pair [m]; None: every contact), with the particles whose centres lie in it as grey
+    circles. Line width is proportional to the normal force on one scale for all panels; with
+    ``strong`` the contacts carrying more than the mean normal force (the strong network that
+    carries the load) are black and the weak ones light grey; sliding contacts are red, wall
+    contacts blue; the shear plane is dashed."""
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.lines import Line2D
+
     ds = open_dataset(ds)
     if displacements is not None:
         ks = [frame_index(ds, displacement=u) for u in displacements]
     else:
         nf = int(ds.sizes["frame"])
         ks = [frame_index(ds, f) for f in (frames if frames is not None else [0, nf // 2, -1])]
+    if isinstance(slab, str):
+        if slab != "auto":
+            raise ValueError(f"slab must be 'auto', None or (lo, hi) in metres; got {slab!r}")
+        slab = network_slab(ds, ks[-1])
     nets = [_forces.force_network(ds, k, include_walls=include_walls, slab=slab) for k in ks]
     fmax = max([float(n["force_normal"].max()) if n.sizes["segment"] else 0.0 for n in nets] + [0.0])
     pos = np.asarray(ds["position"].isel(frame=ks[-1]).values, dtype=float)
-    r = float(np.max(ds["radius"].values)) if ds.sizes.get("particle", 0) else 0.0
+    radius = np.asarray(ds["radius"].values, dtype=float)
+    r = float(np.max(radius)) if radius.size else 0.0
     xr_ = (pos[:, 0].min() - r, pos[:, 0].max() + r)
     zr_ = (pos[:, 2].min() - r, pos[:, 2].max() + r)
     aspect = (zr_[1] - zr_[0]) / max(xr_[1] - xr_[0], 1e-12)
     ncol = len(nets)
-    fig, ax = _figure(1, ncol, 4.2 * ncol, min(4.2 * aspect, 8.0) + 1.2)
+    w_ax = 4.6 if ncol > 1 else 6.5
+    fig, ax = _figure(1, ncol, w_ax * ncol, min(w_ax * aspect, 8.0) + 1.5)
+    plane_z = float(ds.attrs["shear_plane_height"]) if "shear_plane_height" in ds.attrs else None
+    weak_color, strong_color = (0.72, 0.72, 0.72, 1.0), (0.05, 0.05, 0.05, 1.0)
     for a, net, k in zip(ax[0], nets, ks):
+        p = np.asarray(ds["position"].isel(frame=k).values, dtype=float)
+        inside = np.ones(p.shape[0], bool) if slab is None else (p[:, 1] >= slab[0]) & (p[:, 1] <= slab[1])
+        if np.any(inside):
+            dia = 2e3 * radius[inside]
+            a.add_collection(EllipseCollection(dia, dia, np.zeros_like(dia), units="xy",
+                                               offsets=p[inside][:, [0, 2]] * 1e3, offset_transform=a.transData,
+                                               facecolors=(0.93, 0.93, 0.93), edgecolors=(0.8, 0.8, 0.8),
+                                               linewidths=0.3, zorder=0))
         fn = net["force_normal"].values
         widths = max_width * fn / fmax if fmax > 0 else np.zeros_like(fn)
         segs = np.stack([np.stack([net["a0"].values, net["b0"].values], 1),
                          np.stack([net["a1"].values, net["b1"].values], 1)], 1) * 1e3
-        colors = np.where(net["sliding"].values[:, None], [[0.85, 0.1, 0.1, 1]], [[0.1, 0.1, 0.1, 1]])
+        mean = float(fn.mean()) if fn.size else 0.0
+        is_strong = fn > mean if strong else np.ones(fn.size, bool)
+        sliding = net["sliding"].values
+        colors = np.where(is_strong[:, None], [strong_color], [weak_color])
+        colors = np.where((sliding & is_strong)[:, None], [[0.85, 0.1, 0.1, 1]], colors)
+        colors = np.where((sliding & ~is_strong)[:, None], [[0.98, 0.72, 0.72, 1]], colors)
         colors = np.where(net["is_wall"].values[:, None], [[0.2, 0.4, 0.9, 1]], colors)
-        a.add_collection(LineCollection(segs, linewidths=np.maximum(widths, 0.05), colors=colors))
+        order = np.argsort(fn)                  # the strongest drawn last, on top
+        a.add_collection(LineCollection(segs[order], linewidths=np.maximum(widths[order], 0.05),
+                                        colors=colors[order], capstyle="round", zorder=2))
+        if plane_z is not None:
+            a.axhline(plane_z * 1e3, color="tab:green", ls="--", lw=1, zorder=3)
         a.set_xlim(xr_[0] * 1e3, xr_[1] * 1e3)
         a.set_ylim(zr_[0] * 1e3, zr_[1] * 1e3)
         a.set_aspect("equal", adjustable="box")
@@ -587,15 +766,19 @@ def force_network_figure(ds, frames=None, displacements=None, include_walls=True
             title = f"u = {u * 1e3:.2f} mm (frame {k})"
         else:
             title = f"t = {float(ds['frame_time'].values[k]):.3g} s (frame {k})"
-        a.set(xlabel="x [mm]", ylabel="z [mm]", title=title)
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], color="k", lw=max_width, label=f"max |F_n| = {fmax:.3g} N"),
-               Line2D([], [], color="k", lw=max_width / 2, label=f"|F_n| = {fmax / 2:.3g} N"),
-               Line2D([], [], color=(0.85, 0.1, 0.1), lw=1.5, label="sliding contact"),
-               Line2D([], [], color=(0.2, 0.4, 0.9), lw=1.5, label="wall contact")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize="small",
-               title="line width proportional to the normal force")
+        a.set(xlabel="x [mm]", ylabel="z [mm]", title=f"{title}: {int(fn.size)} contacts")
+    handles = [Line2D([], [], color=strong_color, lw=max_width, label=f"max |F_n| = {fmax:.3g} N"),
+               Line2D([], [], color=strong_color, lw=max_width / 2, label=f"|F_n| = {fmax / 2:.3g} N")]
+    if strong:
+        handles.append(Line2D([], [], color=weak_color, lw=1.5, label="below the mean |F_n| (weak network)"))
+    handles += [Line2D([], [], color=(0.85, 0.1, 0.1), lw=1.5, label="sliding contact (pale: weak)"),
+                Line2D([], [], color=(0.2, 0.4, 0.9), lw=1.5, label="wall contact")]
+    if plane_z is not None:
+        handles.append(Line2D([], [], color="tab:green", ls="--", lw=1, label="shear plane"))
+    where = ("every contact, projected on x-z" if slab is None else
+             f"contacts in the slab y = {slab[0] * 1e3:.2f} to {slab[1] * 1e3:.2f} mm")
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize="small",
+               title=f"{where}; line width proportional to the normal force")
     return fig
 
 
@@ -687,5 +870,5 @@ def overlay_figure(runs, quantity, labels=None, phase=None):
 
 __all__ = ["shear_response_figure", "compare_figure", "wall_forces_figure", "formula5_figure", "shear_forces_figure",
            "work_energy_balance_figure", "energy_terms_figure", "external_work_figure", "energy_maps_figure",
-           "energy_distribution_figure", "force_network_figure", "fabric_figure", "overlay_figure",
+           "energy_distribution_figure", "contact_split_figure", "grain_size_figure", "force_network_figure", "network_slab", "fabric_figure", "overlay_figure",
            "text_overlaps", "save", "si_scale", "run_label", "distinct_colors", "positive_log_limits"]

@@ -148,6 +148,52 @@ def _shear_frames(ds, resp):
     return ks
 
 
+#: the shear displacement of the paper's energy snapshots (Fig. 9 and 14) [m]
+PAPER_SNAPSHOT_U = 2.5e-3
+
+
+def _paper_snapshot(ds, shear_frames, default):
+    """The shear frame nearest u = 2.5 mm, the paper's snapshot, when the run sheared that far
+    (within a tenth of a millimetre); else ``default`` (the last shear frame)."""
+    if not shear_frames or "shear_displacement" not in ds:
+        return default
+    u = np.asarray(ds["shear_displacement"].values, dtype=float)
+    t = np.asarray(ds["time"].values, dtype=float)
+    ft = np.asarray(ds["frame_time"].values, dtype=float)[shear_frames]
+    uf = np.interp(ft, t, np.nan_to_num(u))
+    best = int(np.argmin(np.abs(uf - PAPER_SNAPSHOT_U)))
+    return shear_frames[best] if abs(uf[best] - PAPER_SNAPSHOT_U) <= 1e-4 else default
+
+
+def _map_bins(ds, k, diameters=1.5):
+    """Grid bins (n_x, n_z) of about ``diameters`` mean diameters each (a bin much smaller than
+    a particle is mostly empty, a much larger one blurs the shear band), 4 to 60 per axis."""
+    pos = np.asarray(ds["position"].isel(frame=k).values, dtype=float)
+    d = 2.0 * float(np.mean(ds["radius"].values))
+    ext = pos.max(axis=0) - pos.min(axis=0) + d
+    n = [int(np.clip(round(ext[a] / (diameters * d)), 4, 60)) for a in (0, 2)]
+    return tuple(n)
+
+
+def _split_table(ds, split, phase):
+    """Markdown: each contact term, its sphere-sphere and sphere-wall parts, the walls that
+    hold at least 1 % of it."""
+    tr = energy.terms(ds, phase)
+    lines = ["| term | total [J] | sphere-sphere [J] | sphere-wall [J] | walls' share | largest wall parts |",
+             "|---|---|---|---|---|---|"]
+    for t in split.attrs["terms"].split(", "):
+        total = float(tr[t].values[-1])
+        if total == 0.0:
+            continue
+        walls = float(split[f"{t}_walls"].values[-1])
+        per = np.asarray(split[f"{t}_wall"].values[-1], dtype=float)
+        order = [k for k in np.argsort(-np.abs(per)) if abs(per[k]) >= 0.01 * abs(total)][:4]
+        top = ", ".join(f"{split['wall'].values[k]} {per[k] / total:.1%}" for k in order) or "-"
+        lines.append(f"| {energy.label(t)} | {total:.4g} | {float(split[f'{t}_spheres'].values[-1]):.4g} | "
+                     f"{walls:.4g} | {walls / total:.1%} | {top} |")
+    return "\n".join(lines)
+
+
 def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=110, chunks="lazy",
                 labels=None, overlays=None, compare=()):
     """Write ``outdir/README.md`` and its PNG figures for one or several runs; returns the path.
@@ -214,6 +260,18 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
             shares = energy.shares_check(ds)
             w.add("Per-particle shares against the global terms (largest relative difference over the frames): "
                   + ", ".join(f"`{n[len('particle_'):]}` {v:.1e}" for n, v in shares.items()), "")
+        # -------- friction between spheres and on walls
+        last = phases[-1]
+        split = energy.contact_split(ds, last)
+        if split is not None:
+            w.add(f"### Dissipation between spheres and on walls ({'since the start of shearing' if last else 'whole run'})", "",
+                  _split_table(ds, split, last), "")
+            w.figure(lambda: P.contact_split_figure(ds, last), f"{pre}contact_split.png",
+                     "Sliding friction between spheres and on each wall; the walls' share of each contact term "
+                     "(the paper's Fig. 6 / 8 argument)")
+        else:
+            w.add("*The dataset does not split its contact terms between spheres and walls (written before "
+                  "the per-wall ledger): no friction split.*", "")
         # -------- figures: energy
         w.add("### Energy", "")
         w.figure(lambda: P.energy_terms_figure(ds), f"{pre}energy_terms.png",
@@ -221,7 +279,6 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
         if shear and "shear" in phases:
             w.figure(lambda: P.energy_terms_figure(ds, "shear"), f"{pre}energy_terms_shear.png",
                      "Each energy term since the start of shearing (paper Fig. 8 / 13)")
-        last = phases[-1]
         w.figure(lambda: P.work_energy_balance_figure(ds, last), f"{pre}work_energy_balance.png",
                  "Work-energy balance and residual (paper Fig. 7)")
         w.figure(lambda: P.external_work_figure(ds, last), f"{pre}external_work.png",
@@ -240,6 +297,12 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
             w.add("*No shear phase in this dataset: the shear figures (paper Fig. 3, 5, 6, 12) are skipped.*", "")
         else:
             w.add("*Not a shear-box run: the shear figures (paper Fig. 3, 5, 6, 12) are skipped.*", "")
+        if box and "radius" in ds:
+            from .grading import grain_size
+
+            w.add("### Sample", "", grain_size(ds).to_markdown(), "")
+            w.figure(lambda: P.grain_size_figure(ds), f"{pre}grain_size.png",
+                     "Grain-size distribution of the sample (paper Fig. 11)")
         w.add("### Forces", "")
         w.figure(lambda: P.wall_forces_figure(ds), f"{pre}wall_forces.png",
                  "Every wall force on the particles against " + ("the shear displacement" if shear else "time")
@@ -251,10 +314,11 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
                        if p == phase_names(ds).index("shear")]
                 kmap = idx[-1] if idx else frame_index(ds, -1)
                 mph = "shear" if idx else None
+                kmap = _paper_snapshot(ds, idx, kmap)
             else:
                 kmap, mph = frame_index(ds, frame), None
             try:
-                em = energy.maps(ds, kmap, phase=mph)
+                em = energy.maps(ds, kmap, phase=mph, bins=_map_bins(ds, kmap))
             except ValueError as exc:
                 em = None
                 w.add(f"*Energy maps not drawn: {exc}*", "")

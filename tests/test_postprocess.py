@@ -74,6 +74,14 @@ def test_formula5_sums_and_wall_forces(shear):
     assert np.allclose(fw["F_sb"][ph], shear["shear_force_lower"].values[ph], rtol=1e-12)
     wf = postprocess.wall_forces(shear)
     assert np.allclose(wf["total"].values, -shear["wall_force"].values)
+    # the friction and normal-contact parts of each half's force add up to it (Fig. 6)
+    fn = postprocess.formula5_from_walls(shear, part="normal")
+    ft = postprocess.formula5_from_walls(shear, part="tangential")
+    for k in ("F_st", "F_sb"):
+        assert np.allclose(fn[k] + ft[k], fw[k], rtol=1e-12, atol=0)
+        assert np.allclose(ft[k][ph], 0.2 * fw[k][ph], rtol=1e-12)        # the synthetic split is 80 / 20
+    with pytest.raises(ValueError, match="part must be one of"):
+        postprocess.formula5_from_walls(shear, part="friction")
 
 
 # ---------------------------------------------------------------- forces
@@ -216,8 +224,16 @@ def test_report_of_a_real_non_shear_run(pour, tmp_path):
                                    ds.attrs["contact_model"], "time step dt", "Courant number C",
                                    "Energy closure (whole run)", "Not a shear-box run"])
     assert md.splitlines()[5] == f"grainlab report {pour} -o {out} --dpi 50"
-    assert {"energy_terms.png", "work_energy_balance.png", "energy_maps.png", "force_network.png"} <= set(pngs)
+    assert {"energy_terms.png", "work_energy_balance.png", "energy_maps.png", "force_network.png",
+            "contact_split.png"} <= set(pngs)
     assert "shear_response.png" not in pngs
+    # the split table: sphere-sphere + sphere-wall = the term, as the ledger holds it
+    split = energy.contact_split(pour)
+    row = [l for l in md.splitlines() if l.startswith("| D_f (sliding friction) |")][-1].split("|")
+    total, spheres, walls = (float(row[k]) for k in (2, 3, 4))
+    assert total == pytest.approx(float(split["dissipated_sliding_friction_spheres"].values[-1])
+                                  + float(split["dissipated_sliding_friction_walls"].values[-1]), rel=1e-3)
+    assert spheres + walls == pytest.approx(total, rel=1e-3)
 
 
 def test_report_of_shear_runs_with_overlays(shear_file, tmp_path):
@@ -355,3 +371,32 @@ def test_a_bad_measured_curve_gets_one_clear_line(shear_file, tmp_path, capsys, 
     assert main(["report", str(shear_file), "-o", str(tmp_path / "r"), "--compare", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and "bad.csv" in err[0]
+
+
+# ---------------------------------------------------------------- grain size (Fig. 11)
+def test_grain_size_recovers_the_grading_a_sample_was_drawn_from():
+    import xarray as xr
+
+    from dem_core.scenes.sample import sample_diameters
+    from postprocess.grading import grain_size, percent_diameter
+
+    table = [[0.0015, 0.0], [0.0018, 15.0], [0.0021, 35.0], [0.0024, 60.0], [0.0027, 82.0], [0.0030, 100.0]]
+    d = sample_diameters(table, 20000, seed=3)
+    ds = xr.Dataset({"radius": ("particle", d / 2), "mass": ("particle", 2430.0 * np.pi / 6 * d ** 3)},
+                    attrs={"grading_diameter": [r[0] for r in table],
+                           "grading_percent_passing": [r[1] for r in table]})
+    g = grain_size(ds)
+    assert g.percent_finer[-1] == pytest.approx(100.0) and np.all(np.diff(g.percent_finer) >= 0)
+    # at every interior point of the table, the mass below its diameter is its percent passing
+    for dk, pk in table[1:-1]:
+        assert percent_diameter(g.diameter, g.percent_finer, pk) == pytest.approx(dk, rel=5e-3)
+    # D60 is a table point; D10 lies in the first interval, log-linear in the mass
+    assert g.characteristic["D60"] == pytest.approx(0.0024, rel=5e-3)
+    d10 = math.exp(math.log(0.0015) + 10 / 15 * (math.log(0.0018) - math.log(0.0015)))
+    assert g.characteristic["D10"] == pytest.approx(d10, rel=5e-3)
+    assert g.uniformity == pytest.approx(0.0024 / d10, rel=1e-2)
+    # a mono-disperse sample: every D is its diameter, Cu = Cc = 1
+    mono = grain_size(xr.Dataset({"radius": ("particle", np.full(50, 1e-3))}))
+    assert set(mono.characteristic.values()) == {2e-3} and mono.uniformity == 1.0 and mono.curvature == 1.0
+    fig = P.grain_size_figure(ds)
+    assert len(fig.axes[0].get_lines()) == 5 and P.text_overlaps(fig) == []

@@ -57,9 +57,12 @@ N_STATE = 6
 D_MAX_OVERLAP, D_I, D_J, D_APPROACH = range(4)
 N_DIAG = 4
 # per-wall accumulator columns: normal force (3), tangential force (3), stiffness, contacts,
-# elastic load along the wall normal (the servo's control variable)
-W_FN, W_FT, W_K, W_NC, W_FEL = 0, 3, 6, 7, 8
-N_WALLACC = 9
+# elastic load along the wall normal (the servo's control variable), and the step's ledger
+# increments of the wall's contacts in the order of WALL_DISSIPATION (ledger.py): normal
+# damping, tangential damping, sliding friction, spring work released at separation
+W_FN, W_FT, W_K, W_NC, W_FEL, W_DISS = 0, 3, 6, 7, 8, 9
+N_WALL_DISS = 4
+N_WALLACC = W_DISS + N_WALL_DISS
 # per-particle dissipation shares (energy maps)
 PP_NORMAL_DAMPING, PP_TANGENTIAL_DAMPING, PP_FRICTION, PP_ROLLING, PP_SEPARATION = range(5)
 N_PP = 5
@@ -503,6 +506,16 @@ def _add_share(share, k, d_nd, d_td, d_fr, released):
     share[k, PP_SEPARATION] += released
 
 
+@njit(inline="always", **KERNEL)
+def _add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
+    """Book a sphere-wall contact's ledger increments to wall w (the split of the ledger
+    between sphere-sphere and sphere-wall contacts)."""
+    wacc[w, W_DISS] += d_nd
+    wacc[w, W_DISS + 1] += d_td
+    wacc[w, W_DISS + 2] += d_fr
+    wacc[w, W_DISS + 3] += released
+
+
 @lru_cache(maxsize=None)
 def build_contact_pass(spec: ContactSpec):
     """The contact pass for ``spec``: forces, torques, wall loads and ledger increments.
@@ -766,6 +779,7 @@ def build_contact_pass(spec: ContactSpec):
                             l_td += d_td
                             l_fr += d_fr
                             l_sep += released
+                            _add_wall_share(wacc, w, d_nd, d_td, d_fr, released)
                             if PER_PARTICLE:
                                 _add_share(share, i, d_nd, d_td, d_fr, released)
                         wtouch[q] = 0
@@ -789,6 +803,7 @@ def build_contact_pass(spec: ContactSpec):
                     l_nd += d_nd
                     l_td += d_td
                     l_fr += d_fr
+                    _add_wall_share(wacc, w, d_nd, d_td, d_fr, 0.0)
                     if PER_PARTICLE:
                         _add_share(share, i, d_nd, d_td, d_fr, 0.0)
                 wtouch[q] = 1
