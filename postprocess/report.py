@@ -134,8 +134,12 @@ class _Writer:
 
 
 def _shear_frames(ds, resp):
-    """Frames for the force networks of a shear run: start of shear, peak, end."""
-    u = [0.0, resp.values.get("u_at_peak", float("nan")), float(np.nanmax(resp.curve["u"].values))]
+    """Frames for the force networks of a shear run: start of shear, peak, u = 2.5 mm (the
+    paper's Fig. 10) when the run sheared that far, end."""
+    u_end = float(np.nanmax(resp.curve["u"].values))
+    u = [0.0, resp.values.get("u_at_peak", float("nan"))]
+    u += [PAPER_SNAPSHOT_U] if u_end >= PAPER_SNAPSHOT_U - 5e-5 else []
+    u = sorted(x for x in u if math.isfinite(x)) + [u_end]
     ks = []
     for x in u:
         if math.isfinite(x):
@@ -154,7 +158,7 @@ PAPER_SNAPSHOT_U = 2.5e-3
 
 def _paper_snapshot(ds, shear_frames, default):
     """The shear frame nearest u = 2.5 mm, the paper's snapshot, when the run sheared that far
-    (within a tenth of a millimetre); else ``default`` (the last shear frame)."""
+    (within 0.05 mm); else ``default`` (the last shear frame)."""
     if not shear_frames or "shear_displacement" not in ds:
         return default
     u = np.asarray(ds["shear_displacement"].values, dtype=float)
@@ -162,7 +166,7 @@ def _paper_snapshot(ds, shear_frames, default):
     ft = np.asarray(ds["frame_time"].values, dtype=float)[shear_frames]
     uf = np.interp(ft, t, np.nan_to_num(u))
     best = int(np.argmin(np.abs(uf - PAPER_SNAPSHOT_U)))
-    return shear_frames[best] if abs(uf[best] - PAPER_SNAPSHOT_U) <= 1e-4 else default
+    return shear_frames[best] if abs(uf[best] - PAPER_SNAPSHOT_U) <= 5e-5 else default
 
 
 def _map_bins(ds, k, diameters=1.5):
@@ -308,6 +312,7 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
                  "Every wall force on the particles against " + ("the shear displacement" if shear else "time")
                  + " (paper Fig. 5)")
         # -------- frames: maps, networks, fabric
+        em = None
         if ds.sizes.get("frame", 0):
             if shear:
                 idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
@@ -347,6 +352,14 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
                          "Force network, line width proportional to the normal force (paper Fig. 10 / 16)")
                 w.figure(lambda: P.fabric_figure(ds, frames=[ks[0], ks[-1]] if ks else None), f"{pre}fabric.png",
                          "Contact-normal orientation in the x-z plane")
+        # -------- the paper's claims
+        if shear:
+            from .paper import run_claims, to_markdown
+
+            w.add("### Against the paper", "",
+                  "Each figure or claim of the paper beside this run's own number (`postprocess/paper.py` says "
+                  "how each is measured and what threshold a verdict uses).", "",
+                  to_markdown(run_claims(ds, em)), "")
     # -------- overlays
     if len(dss) > 1:
         w.add("## Overlays", "", "One figure per quantity, one curve per run.", "")

@@ -459,6 +459,18 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
                 fmt = "{:.1%}" if key.startswith("share_") else "{:.4g}"
                 w.add(f"| {lab} | " + " | ".join(_cell(float(x), fmt) for x in vals) + f" | {_trend(xs, vals)} |")
             w.add("")
+            if "friction" in v["key"]:
+                from .paper import sweep_claims, to_markdown
+
+                ends = {}
+                for key in ["stress_ratio_peak", "shear_dissipation"] + [str(x) for x in comb.data_vars
+                                                                         if str(x).startswith("energy_")]:
+                    arr = comb[key].values
+                    ends[key] = (np.array([r[np.isfinite(r)][-1] if np.isfinite(r).any() else np.nan for r in arr])
+                                 if arr.ndim == 2 else arr)
+                w.add("### Against the paper (friction study)", "",
+                      "The paper's claims about its friction study beside this sweep's values at the end of "
+                      "shearing (`postprocess/paper.py`).", "", to_markdown(sweep_claims(xs, ends)), "")
         except (TypeError, ValueError):
             pass
     # -------- figures

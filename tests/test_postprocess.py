@@ -244,8 +244,10 @@ def test_report_of_shear_runs_with_overlays(shear_file, tmp_path):
                                              "dissipation", "work", "closure"])
     assert path == str(out / "README.md")
     md, pngs = _check_report(out, ["grainlab report x.nc y.nc -o rep", "Energy closure (shear)", "Shear response",
-                                   "Dissipation band", "## Overlays"])
-    for name in ("shear_response", "shear_forces", "formula5", "energy_terms_shear", "energy_maps", "fabric"):
+                                   "Dissipation band", "## Overlays", "### Against the paper", "### Sample"])
+    assert md.count("| Fig. 7 | the total work of all forces equals the energy variation |") == 2     # one per run
+    for name in ("shear_response", "shear_forces", "formula5", "energy_terms_shear", "energy_maps", "fabric",
+                 "grain_size"):
         assert f"run1_{name}.png" in pngs and f"run2_{name}.png" in pngs
     for q in ("tau", "epsilon_v", "stress_ratio", "dissipated_sliding_friction", "dissipation", "work", "closure"):
         assert f"overlay_{q}.png" in pngs
@@ -400,3 +402,40 @@ def test_grain_size_recovers_the_grading_a_sample_was_drawn_from():
     assert set(mono.characteristic.values()) == {2e-3} and mono.uniformity == 1.0 and mono.curvature == 1.0
     fig = P.grain_size_figure(ds)
     assert len(fig.axes[0].get_lines()) == 5 and P.text_overlaps(fig) == []
+
+
+# ---------------------------------------------------------------- against the paper
+def test_the_paper_claims_of_one_run_use_the_runs_own_numbers(shear):
+    from postprocess.paper import AGREES, run_claims, to_markdown
+
+    claims = run_claims(shear)
+    by = {(c.figure, c.paper[:30]): c for c in claims}
+    text = to_markdown(claims)
+    assert text.count("\n") == len(claims) + 1
+    b = energy.balance(shear, "shear")
+    closure = [c for c in claims if c.figure == "Fig. 7" and "equals" in c.paper][0]
+    assert f"{b.summary['residual_relative']:.2e}" in closure.grainlab and closure.verdict == AGREES
+    # 'mainly dissipated by friction': D_f / W from the closure table, independently
+    rows = b.table.set_index("name")
+    share = rows.loc["dissipated_sliding_friction", "change [J]"] / b.summary["work"]
+    fig8 = [c for c in claims if c.figure == "Fig. 8"][0]
+    assert f"{share:.1%}" in fig8.grainlab and fig8.verdict == (AGREES if share > 0.5 else "differs")
+    peak = postprocess.shear_response(shear).values["stress_ratio_peak"]
+    assert f"{peak:.3f}" in by[("Fig. 3", "tau = force on the fixed (lowe")].grainlab
+
+
+def test_the_paper_claims_of_a_friction_study_follow_the_trends():
+    from postprocess.paper import AGREES, DIFFERS, sweep_claims
+
+    mu = [0.9, 0.1, 0.5, 0.3]                          # any order
+    peak = {0.1: 0.30, 0.3: 0.45, 0.5: 0.52, 0.9: 0.55}     # rising, ever less steeply
+    values = {"stress_ratio_peak": [peak[m] for m in mu],
+              "shear_dissipation": [0.8, 1.0, 0.9, 1.0],     # falls at the top: not monotonic
+              "energy_dissipated_sliding_friction": [4.0, 1.0, 3.0, 2.0]}
+    claims = {c.paper: c for c in sweep_claims(mu, values)}
+    assert claims["the shear stress grows with the inter-particle friction"].verdict == AGREES
+    assert claims["the influence of friction is larger at low coefficients"].verdict == AGREES
+    assert "0.75, 0.35, 0.075" in claims["the influence of friction is larger at low coefficients"].grainlab
+    assert claims["the energy dissipated during shear grows with the friction coefficient"].verdict == DIFFERS
+    assert claims["more energy dissipates by friction as mu grows"].verdict == AGREES
+    assert len(claims) == 4                             # no rolling or rotation values given: no rows
