@@ -657,7 +657,8 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
              "preemptions_per_second": _stats(runs[k]["preemptions_per_second"]),
              "rebuilds_after_construction": rebuilds_seen[k], "steps_taken": steps_taken[k],
              "rebuild_seconds": rebuild[k],
-             "max_speed": float(np.sqrt((sim.P.velocity ** 2).sum(axis=1)).max())}
+             "max_speed": float(np.sqrt((sim.P.velocity ** 2).sum(axis=1)).max()),
+             "solver_bytes": solver_bytes(sim)}
         med_contacts = c["end"]["contacts"] + c["end"]["wall_contacts"]
         c["ns_per_contact_step"] = 1e9 / float(np.median(runs[k]["contact_steps"])) if med_contacts else None
         if split_error is None:
@@ -669,6 +670,19 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
     del sims
     gc.collect()
     return result
+
+
+def solver_bytes(sim) -> dict:
+    """The bytes of a Simulation's arrays, by structure (particles, pairs, wall pairs, walls,
+    work arrays) and in all: what one sphere costs in memory, apart from the interpreter and
+    the compiled code."""
+    out = {}
+    for name in ("P", "C", "WP", "W", "K"):
+        part = getattr(sim, name)
+        out[name] = int(sum(getattr(part, f).nbytes for f in part._fields
+                            if isinstance(getattr(part, f), np.ndarray)))
+    out["total"] = int(sum(out.values()))
+    return out
 
 
 def measure_output(sim, sample_repeats: int = 64) -> dict:
@@ -1383,6 +1397,34 @@ def render_markdown(out: dict) -> str:
                  + ("; the large settled state is the settled 11,700 packing tiled."
                     if any(x.get("settled") and x["tiles"] != [1, 1] for x in out["states"]) else ".")
                  if s.get("scaling_settled") else " and per-contact rows separate the two.")]
+    # ---------------------------------------------------------------- memory
+    mem = []
+    for st in out["states"]:
+        n = st.get("particles") or 0
+        for k, c in st.get("configs", {}).items():
+            sb = c.get("solver_bytes")
+            if sb and n:
+                mem.append(f"| {st['name']} | {n:,} | {k} | {sb['total'] / 2 ** 20:.1f} | {sb['total'] / n:.0f} | "
+                           + " | ".join(f"{sb[x] / n:.0f}" for x in ("P", "C", "WP", "W", "K")) + " |")
+    rss = []
+    for st in out["states"]:
+        for w in st.get("workers", []):
+            if w.get("peak_rss_mib"):
+                built = sum(1 for c in st.get("configs", {}).values()
+                            if c.get("requested_threads", c.get("threads")) == w.get("threads"))
+                rss.append(f"{st['name']} ({w.get('threads', '?')} thread(s), {built} "
+                           f"simulation(s) built): {w['peak_rss_mib']:.0f} MiB")
+    if mem or rss:
+        lines += ["", "## Memory", ""]
+        if mem:
+            lines += ["The arrays of one `Simulation` at the end of its timed runs (`solver_bytes`: particles P, "
+                      "the Verlet pairs with their contact history C, the wall pairs WP, the walls W and the "
+                      "per-thread work arrays K), in bytes per sphere:", "",
+                      "| state | N | configuration | MiB | bytes / sphere | P | C | WP | W | K |",
+                      "|---|---|---|---|---|---|---|---|---|---|"] + mem + [""]
+        if rss:
+            lines += ["Peak resident memory of each worker process (interpreter, Numba and its compiled code, the "
+                      "state file, every simulation it built): " + "; ".join(rss) + "."]
     # ---------------------------------------------------------------- compile
     # the settled copies are left out: their worker compiled the ledger-off loop while settling
     compiled = [st for st in out["states"] if not st.get("settled")]

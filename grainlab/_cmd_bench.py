@@ -54,9 +54,10 @@ def register(subparsers):
                    help="NUMBA_THREADING_LAYER of the benchmark processes (default: Numba's choice)")
     p.add_argument("--speed-vs-error", action="store_true",
                    help="instead of the throughput benchmark: the speed-against-error study (the demo "
-                        "shear test from one prepared sample, both tangential models, Courant numbers "
-                        "1, 0.5, 0.2, 0.1, 0.05; about half an hour on one core), written to "
-                        "reports/speed-vs-error/ (resumes the runs already complete there)")
+                        "shear test on three independently prepared samples, the three tangential models, "
+                        "Courant numbers 1, 0.5, 0.2, 0.1; each C's ensemble means against the spread of "
+                        "the samples at the finest; about 70 min on one core, 40 with --workers 2), "
+                        "written to reports/speed-vs-error/ (resumes the runs already complete there)")
     p.add_argument("--threading", action="store_true",
                    help="instead of the throughput benchmark: 1 against 2 threads under every Numba "
                         "threading layer that loads (omp, workqueue, tbb), on columns of dense_11700 "

@@ -481,11 +481,13 @@ def external_work_figure(ds, phase=None):
     return fig
 
 
-def contact_split_figure(ds, phase=None, min_share=0.01):
+def contact_split_figure(ds, phase=None, min_share=0.05, max_walls=5):
     """Where friction dissipates: sphere-sphere against sphere-wall contacts (the paper's
     Fig. 6 and 8 argument). Left: the sliding-friction dissipation since the start of ``phase``,
-    stacked, sphere-sphere and each wall holding at least ``min_share`` of the walls' part (the
-    others together); right: the share of the walls in each contact term at the end."""
+    stacked, sphere-sphere and the (at most ``max_walls``) walls holding at least ``min_share``
+    of the walls' part each (the others together); right: the share of the walls in each
+    dissipation term at the end (the spring residue, a model term of either sign, is in the
+    closure table)."""
     ds = open_dataset(ds)
     split = energy.contact_split(ds, phase)
     if split is None:
@@ -500,11 +502,12 @@ def contact_split_figure(ds, phase=None, min_share=0.01):
     per_wall = split[f"{term}_wall"].values
     walls_total = float(abs(split[f"{term}_walls"].values[-1])) if x.size else 0.0
     layers = [("sphere-sphere", split[f"{term}_spheres"].values)]
-    big = [k for k in range(per_wall.shape[1]) if walls_total > 0 and abs(per_wall[-1, k]) >= min_share * walls_total]
+    order = np.argsort(-np.abs(per_wall[-1])) if per_wall.shape[0] else np.arange(per_wall.shape[1])
+    big = [int(k) for k in order[:max_walls] if walls_total > 0 and abs(per_wall[-1, k]) >= min_share * walls_total]
     rest = [k for k in range(per_wall.shape[1]) if k not in big]
     layers += [(f"wall {split['wall'].values[k]}", per_wall[:, k]) for k in big]
     if rest and np.any(per_wall[:, rest] != 0):
-        layers.append((f"{len(rest)} other walls", per_wall[:, rest].sum(axis=1)))
+        layers.append((f"{len(rest)} other wall{'s' if len(rest) > 1 else ''}", per_wall[:, rest].sum(axis=1)))
     s, lab = si_scale(np.sum([v for _l, v in layers], axis=0), "J")
     colors = ["0.55"] + distinct_colors(len(layers) - 1)
     a.stackplot(x, *[v * s for _l, v in layers], labels=[l for l, _v in layers], colors=colors, alpha=0.85)
@@ -514,9 +517,10 @@ def contact_split_figure(ds, phase=None, min_share=0.01):
     _legend(a, len(layers), loc="upper left")
     b = ax[0, 1]
     rows = []
+    kinds = energy.term_kinds(ds)
     for t in names:
         total = float(tr[t].values[-1]) if x.size else 0.0
-        if total != 0.0:
+        if total > 0.0 and kinds.get(t) == "dissipation":
             rows.append((energy.symbol(t), float(split[f"{t}_walls"].values[-1]) / total))
     if rows:
         y = np.arange(len(rows))
@@ -532,7 +536,7 @@ def contact_split_figure(ds, phase=None, min_share=0.01):
         _legend(b, 2, loc="lower left")
     else:
         b.text(0.5, 0.5, "no contact term changed", transform=b.transAxes, ha="center", va="center")
-    b.set(xlabel="share of the term", title="share of the walls in each contact term")
+    b.set(xlabel="share of the term", title="share of the walls in each dissipation term")
     fig.suptitle(f"dissipation by contact kind, {_since(tr)}")
     return fig
 

@@ -89,6 +89,17 @@ def _case_scalars(ds):
     tr = energy.terms(ds, "shear")
     D = float(s["dissipation"])
     W = float(s["work"])
+    # the dissipation per unit of the work a frictional plane would take, sigma_n A u: the
+    # sample's dissipation as an effective friction coefficient, comparable across sizes
+    sig, area = (float(ds.attrs.get(k, np.nan)) for k in ("normal_stress_target", "area_A0"))
+    u_end = float(np.nanmax(np.asarray(ds["shear_displacement"].values, dtype=float)))
+    out["dissipation_normalised"] = D / (sig * area * u_end) if sig * area * u_end > 0 else np.nan
+    idx = _shear.shear_samples(ds)
+    if "sliding_contacts" in ds and "contacts" in ds:
+        n_all = np.asarray(ds["contacts"].values[idx], dtype=float) + (
+            np.asarray(ds["wall_contacts"].values[idx], dtype=float) if "wall_contacts" in ds else 0.0)
+        slide = np.asarray(ds["sliding_contacts"].values[idx], dtype=float)
+        out["sliding_fraction"] = float(np.nanmean(np.where(n_all > 0, slide / np.maximum(n_all, 1.0), np.nan)))
     for t in energy.term_names(ds, "dissipation"):
         out[f"share_{t}"] = float(tr[t].values[-1]) / D if D else np.nan
     for t in energy.term_names(ds, "model"):
@@ -399,7 +410,8 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
     share_names = [str(v) for v in comb.data_vars if str(v).startswith("share_")]
     model_names = [str(v) for v in comb.data_vars if str(v).startswith("work_share_")]
     cols = (["case"] + [v["dimension"] for v in man["varied"]]
-            + ["peak τ/σ_n", "residual τ/σ_n", "ε_v end", "dh end [mm]", "ψ max [deg]", "W [J]", "D [J]"]
+            + ["peak τ/σ_n", "residual τ/σ_n", "ε_v end", "dh end [mm]", "ψ max [deg]", "W [J]", "D [J]",
+               "D/(σ_n A u)", "sliding fraction"]
             + [f"{energy.symbol(n[len('share_'):])} share" for n in share_names]
             + [f"{energy.symbol(n[len('work_share_'):])} / W" for n in model_names]
             + ["closure max abs(R)/scale", "band z [mm]", "shear plane z [mm]", "band share", "prepared",
@@ -408,7 +420,10 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
           "shearing, as the paper does). Dissipation shares are each term's part of the total dissipation "
           "at the end; the closure column is max over the shear phase of abs(R) over the energy exchanged "
           f"(tolerance {tolerance:g}); the band is the narrowest z-interval holding half of the dissipation "
-          "of the particles at the last frame.", "")
+          "of the particles at the last frame. D/(σ_n A u) is the dissipation over the work a frictional plane of "
+          "the box's area would take at the target normal stress over the same displacement (an effective "
+          "friction coefficient of the dissipation); the sliding fraction is the mean share of contacts at "
+          "their Coulomb limit over the shear.", "")
     w.add("| " + " | ".join(cols) + " |", "|" + "---|" * len(cols))
     for k, n in enumerate(names):
         c = comb.isel(case=k)
@@ -416,7 +431,8 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
         g = lambda key, f="{:.4g}", scale=1.0: _cell(float(c[key].values) * scale if key in c else None, f)  # noqa: E731
         row += [g("stress_ratio_peak"), g("stress_ratio_residual"), g("epsilon_v_final", "{:+.4f}"),
                 g("vertical_displacement_final", "{:+.4f}", 1e3), g("dilation_angle_max", "{:.1f}"),
-                g("shear_work"), g("shear_dissipation")]
+                g("shear_work"), g("shear_dissipation"), g("dissipation_normalised", "{:.3f}"),
+                g("sliding_fraction", "{:.1%}")]
         row += [g(s, "{:.1%}") for s in share_names] + [g(s, "{:+.2%}") for s in model_names]
         resid = float(c["closure_residual_max_relative"].values)
         row.append(f"{resid:.2e}" + ("" if resid <= tolerance else " (over)"))
@@ -435,14 +451,17 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
             w.add(f"| `{c['name']}` | {c['status']} | {str(c.get('error') or '-').replace('|', '/')} |")
         w.add("")
     # -------- trends of a one-key numeric sweep
-    if len(man["varied"]) == 1 and n_ok >= 2:
+    # one key, or keys zipped together (friction with its preparation friction): the first is
+    # the abscissa
+    if (len(man["varied"]) == 1 or man.get("mode") == "zip") and n_ok >= 2:
         v = man["varied"][0]
         xs = comb[v["dimension"]].values
         try:
             xs = xs.astype(float)
             rows = [("peak stress ratio", "stress_ratio_peak"), ("residual stress ratio", "stress_ratio_residual"),
                     ("final dilation ε_v", "epsilon_v_final"), ("work of the boundaries W", "shear_work"),
-                    ("total dissipation D", "shear_dissipation")]
+                    ("total dissipation D", "shear_dissipation"),
+                    ("D / (σ_n A u)", "dissipation_normalised"), ("sliding-contact fraction", "sliding_fraction")]
             rows += [(f"work of the {x[len('work_walls_'):]} walls", x) for x in
                      [str(x) for x in comb.data_vars if str(x).startswith("work_walls_")]]
             rows += [(f"{energy.symbol(t)} ({t})", f"energy_{t}") for t in

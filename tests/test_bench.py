@@ -63,7 +63,7 @@ def test_harness_output_structure(tmp_path):
     assert md.startswith("# grainlab throughput benchmark")
     assert "`grainlab bench --smoke`" in md
     for section in ("## Machine", "## Acceptance", "## Throughput", "## Time split", "## Scaling",
-                    "## Compile time", "## Method"):
+                    "## Memory", "## Compile time", "## Method"):
         assert section in md
     assert data["machine"]["numba"] and data["machine"]["numpy"] and data["machine"]["cpu_model"]
     (st,) = data["states"]
@@ -77,6 +77,10 @@ def test_harness_output_structure(tmp_path):
         assert c["compile_seconds"] > 0
         assert set(c["split"]["passes"]) == set(bench.PASSES)
         assert c["split"]["advance_step_seconds"] > 0 and c["rebuild_seconds"]["median"] > 0
+        # memory: the parts add up, and the particles' arrays are at least their positions,
+        # velocities, spins, forces and torques (15 float64 per sphere)
+        sb = c["solver_bytes"]
+        assert sb["total"] == sum(sb[x] for x in ("P", "C", "WP", "W", "K")) and sb["P"] >= 300 * 15 * 8
     assert st["output"]["sample_seconds"] > 0 and st["output"]["frame_seconds"] > 0
     row = bench._split_table(st, "t1-on", data["output_cadence"])
     assert row["forces"] > 0 and {"ledger", "integration", "detection", "output"} <= set(row)

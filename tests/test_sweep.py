@@ -113,16 +113,22 @@ def test_plan_names_groups_and_presets():
     # an invalid scene is kept as a failed case, not an exception for the whole sweep
     bad = plan_sweep("demo", ["protocol.frames=2,two"], overrides=TINY)
     assert bad.cases[0].error is None and "SceneError" in bad.cases[1].error
-    # the presets: one prepared sample each, at the paper's size and reduced
+    # the presets: the friction study prepares one sample per friction (at that friction, no
+    # tangential dashpot, half the shear rate); the Courant study one sample for all four cases
     pf = preset("poly-friction", reduced=True)
-    p = plan_sweep(pf["scene"], pf["vary"], overrides=pf["overrides"])
+    p = plan_sweep(pf["scene"], pf["vary"], zip=pf["zip"], overrides=pf["overrides"])
     assert [c.values["interactions.0.friction"] for c in p.cases] == [0.1, 0.3, 0.5, 0.7, 0.9]
-    assert len(p.groups()) == 1 and p.cases[0].scene_data["sample"]["count"] == 3000
+    assert [c.values["sample.preparation_friction"] for c in p.cases] == [0.1, 0.3, 0.5, 0.7, 0.9]
+    assert len(p.groups()) == 5 and p.cases[0].scene_data["sample"]["count"] == 3000
+    assert p.cases[0].scene_data["interactions"][0]["tangential_damping"] == 0.0
+    assert p.cases[0].scene_data["protocol"]["max_inertial_number"] == 5e-4
     mc = preset("model-courant")
     p = plan_sweep(mc["scene"], mc["vary"], overrides=mc["overrides"])
     assert [c.name for c in p.cases] == ["tangential-mindlin__courant-1.0", "tangential-mindlin__courant-0.1",
-                                         "tangential-coulomb__courant-1.0", "tangential-coulomb__courant-0.1"]
+                                         "tangential-coulomb_paper__courant-1.0",
+                                         "tangential-coulomb_paper__courant-0.1"]
     assert len(p.groups()) == 1 and p.cases[0].scene_data["sample"]["count"] == 11700
+    assert p.cases[0].scene_data["simulation"]["time_step_rule"] == "paper"
 
 
 # ------------------------------------------------------------------ the 4-case sweep
@@ -181,6 +187,16 @@ def test_combined_dataset_and_report(base, tmp_path):
     flat = combine_sweep(out, points=101, unstack=False)
     assert flat.sizes["case"] == 4 and list(flat["case"].values) == NAMES
     assert flat["prepared"].values.tolist() == [1, 0, 0, 0]
+    # the dissipation as an effective friction coefficient, D / (sigma_n A u), from the case's file
+    import energy
+    import xarray as xr
+
+    with xr.open_dataset(os.path.join(out, NAMES[0] + ".nc")) as ds:
+        D = energy.balance(ds, "shear").summary["dissipation"]
+        plane = (float(ds.attrs["normal_stress_target"]) * float(ds.attrs["area_A0"])
+                 * float(np.nanmax(ds["shear_displacement"].values)))
+    assert float(flat["dissipation_normalised"].values[0]) == pytest.approx(D / plane, rel=1e-12)
+    assert np.all((flat["sliding_fraction"].values >= 0) & (flat["sliding_fraction"].values <= 1))
     # a one-key sweep: the key's values become the dimension
     one = flat.isel(case=[0, 2]).drop_vars("courant")
     one.attrs["varied_dimensions"] = '["friction"]'
