@@ -1,4 +1,4 @@
-"""The closed list of energy-ledger terms (physics.md section 7).
+"""The closed list of energy-ledger terms (docs/model.md section 7).
 
 Two kinds of term: ``state`` terms are recomputed from the state at each sample (kinetic from
 velocities, normal elastic from overlaps as 2/5 Kn delta^(5/2), potential from heights;

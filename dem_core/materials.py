@@ -1,4 +1,4 @@
-"""Materials and the effective (pair) properties of physics.md section 2.
+"""Materials and the effective (pair) properties of docs/model.md section 2.
 
 Every quantity is SI: Young's modulus and shear modulus [Pa], density [kg/m^3], Poisson's ratio
 [1], radii [m], masses [kg]. A wall may be ``rigid`` (infinite stiffness): its compliance term
@@ -70,7 +70,7 @@ def effective_modulus(a: Material, b: Material) -> float:
 
 
 def effective_shear_modulus(a: Material, b: Material) -> float:
-    """G* [Pa] with 1/G* = (2 - nu_a)/G_a + (2 - nu_b)/G_b (Mindlin; physics.md section 4)."""
+    """G* [Pa] with 1/G* = (2 - nu_a)/G_a + (2 - nu_b)/G_b (Mindlin; docs/model.md section 4)."""
     c = a.compliance_tangential + b.compliance_tangential
     return math.inf if c == 0.0 else 1.0 / c
 
@@ -106,7 +106,7 @@ def rayleigh_time(radius: float, material: Material) -> float:
 
 @dataclass(frozen=True)
 class HertzImpact:
-    """Closed-form undamped Hertz impact (physics.md section 10).
+    """Closed-form undamped Hertz impact (docs/model.md section 10).
 
     max_overlap [m], max_force [N], contact_time [s] for relative normal speed v [m/s].
     """

@@ -64,6 +64,17 @@ SCHEMA = {
     "wall_axis1": (("wall", "xyz"), "1", "first in-plane axis of each wall", F8),
     "wall_axis2": (("wall", "xyz"), "1", "second in-plane axis of each wall", F8),
     "wall_half_extents": (("wall", "two"), "m", "half-extents of each wall along its axes", F8),
+    # the pair table the contact pass reads, material by material (names: material_name)
+    "pair_friction": (("material_a", "material_b"), "1", "sliding friction coefficient mu of the pair", F8),
+    "pair_rolling_friction": (("material_a", "material_b"), "m", "rolling friction mu_r of the pair", F8),
+    "pair_damping_normal": (("material_a", "material_b"), "1",
+                            "normal damping factor Dn of the pair (from its restitution coefficient)", F8),
+    "pair_damping_tangential": (("material_a", "material_b"), "1",
+                                "tangential damping factor Dt of the pair as the contact pass uses it (the "
+                                "regularised Coulomb law borrows Dn where none is given)", F8),
+    "pair_effective_modulus": (("material_a", "material_b"), "Pa", "effective Young's modulus E* of the pair", F8),
+    "pair_effective_shear_modulus": (("material_a", "material_b"), "Pa",
+                                     "effective shear modulus G* of the pair (Mindlin)", F8),
     # ---- frames
     "frame_time": (("frame",), "s", "simulated time of the frame", F8),
     "frame_step": (("frame",), "1", "step number of the frame", "i8"),
@@ -215,8 +226,8 @@ class RunWriter:
         self.closed = False
 
     def _dim_size(self, dim):
-        return {"xyz": 3, "two": 2, "wall": len(self.sim.walls),
-                "particle": self.sim.P.position.shape[0]}[dim]
+        return {"xyz": 3, "two": 2, "wall": len(self.sim.walls), "material_a": len(self.sim.materials),
+                "material_b": len(self.sim.materials), "particle": self.sim.P.position.shape[0]}[dim]
 
     def _write_meta(self, tmp):
         """The dataset's skeleton: dimensions, every variable (no rows), static data, attributes."""
@@ -225,7 +236,7 @@ class RunWriter:
             nc.createDimension("time", None)
             nc.createDimension("frame", None)
             nc.createDimension("contact", None)
-            for dim in ("particle", "wall", "xyz", "two"):
+            for dim in ("particle", "wall", "xyz", "two", "material_a", "material_b"):
                 nc.createDimension(dim, self._dim_size(dim))
             for k, v in self.attrs.items():
                 nc.setncattr(k, v)
@@ -249,6 +260,19 @@ class RunWriter:
             v._Encoding = "utf-8"
             if sim.walls:
                 v[:] = netCDF4.stringtochar(np.array([w.name for w in sim.walls], dtype=f"S{width}"))
+            from .contact.model import P_DN, P_DT, P_E, P_G, P_MU, P_MUR   # the solver's (Numba) side only
+
+            m_width = max([len(m.name) for m in sim.materials] + [1])
+            nc.createDimension("material_strlen", m_width)
+            v = nc.createVariable("material_name", "S1", ("material_a", "material_strlen"))
+            v.setncattr("long_name", "material name (index along material_a and material_b)")
+            v.setncattr("units", "1")
+            v._Encoding = "utf-8"
+            v[:] = netCDF4.stringtochar(np.array([m.name for m in sim.materials], dtype=f"S{m_width}"))
+            for name, col in (("pair_friction", P_MU), ("pair_rolling_friction", P_MUR),
+                              ("pair_damping_normal", P_DN), ("pair_damping_tangential", P_DT),
+                              ("pair_effective_modulus", P_E), ("pair_effective_shear_modulus", P_G)):
+                nc.variables[name][:] = sim.table[:, :, col]
             st = sim.state_by_id()
             nc.variables["radius"][:] = st["radius"]
             nc.variables["mass"][:] = st["mass"]

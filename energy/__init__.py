@@ -1,6 +1,6 @@
 """grainlab energy analysis: reads datasets only (never runs physics, never imports Numba).
 
-- ``terms(ds, phase=None)``: every ledger term (physics.md section 7) as a time series, found
+- ``terms(ds, phase=None)``: every ledger term (docs/model.md section 7) as a time series, found
   by the ``energy_kind`` attribute; per-wall boundary work; the recomputed residual;
   ``contact_split``: each contact term's sphere-sphere and sphere-wall (per wall) parts.
 - ``balance(ds, phase=None, tolerance=1e-3)``: the closure table and a verdict.

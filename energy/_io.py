@@ -1,50 +1,27 @@
 """Dataset access shared by ``energy`` and ``postprocess``: opening, names, phases, frames.
 
 The analysis side reads datasets only. It takes the schema's names from ``dem_core.ledger``
-and ``dem_core.scenes.shear_names`` (two modules without imports), loaded by file so that
-reading a dataset does not import ``dem_core``'s package (whose ``__init__`` imports the
-solver and Numba). Where ``dem_core`` is already imported, its modules are used as they are.
-``open_dataset`` and ``frame_contacts`` follow ``dem_core.output.open_run`` and
+and ``dem_core.scenes.shear_names`` (two modules without imports; ``dem_core``'s attributes
+load lazily, so neither the solver nor Numba comes with them). ``open_dataset`` and ``frame_contacts`` follow ``dem_core.output.open_run`` and
 ``frame_contacts`` (CF contiguous ragged array, ``contact_count(frame)``); a test checks they
 agree.
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import json
 import os
-import sys
 import weakref
 
 import numpy as np
 
+# the term table and the shear-box names: modules without imports, in a package whose
+# attributes load lazily (dem_core/__init__.py), so reading them loads neither the solver nor
+# Numba (tests/test_energy.py holds the analysis to that)
+from dem_core import ledger as ledger_names
+from dem_core.scenes import shear_names
+
 #: chunks used to open a file lazily (one frame, 2**16 contacts, 4096 samples per chunk)
 LAZY_CHUNKS = {"time": 4096, "frame": 1, "contact": 65536}
-
-
-def _load_names(submodule: str):
-    full = f"dem_core.{submodule}"
-    if full in sys.modules:
-        return sys.modules[full]
-    try:
-        spec = importlib.util.find_spec("dem_core")
-        root = list(spec.submodule_search_locations)[0]
-        path = os.path.join(root, *submodule.split(".")) + ".py"
-        name = f"_grainlab_names_{submodule.replace('.', '_')}"
-        if name in sys.modules:
-            return sys.modules[name]
-        mspec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(mspec)
-        mspec.loader.exec_module(mod)
-        sys.modules[name] = mod
-        return mod
-    except Exception:  # noqa: BLE001 - a names module that gained imports: import it normally
-        return importlib.import_module(full)
-
-
-ledger_names = _load_names("ledger")
-shear_names = _load_names("scenes.shear_names")
 
 
 _OPEN = weakref.WeakValueDictionary()

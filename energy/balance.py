@@ -1,4 +1,4 @@
-"""Work-energy closure of a run (physics.md section 7), recomputed from the terms.
+"""Work-energy closure of a run (docs/model.md section 7), recomputed from the terms.
 
 ``balance(ds, phase=None, tolerance=1e-3)`` rebuilds the residual
 

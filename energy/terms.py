@@ -1,4 +1,4 @@
-"""Every term of the work-energy ledger (physics.md section 7) as a time series.
+"""Every term of the work-energy ledger (docs/model.md section 7) as a time series.
 
 Terms are found by the ``energy_kind`` attribute of the ``energy_<term>`` variables
 (``state``, ``dissipation``, ``model`` or ``work``), never from a hard-coded list, so a term a future
@@ -15,7 +15,7 @@ spring) enter the closure beside the dissipation but are not dissipation: they m
 sign.
 
 The paper's rotation energy E_M = sum T . dphi is *not* in the datasets and cannot be derived
-from them: it is a transfer inside the tangential work (physics.md section 7), and computing it
+from them: it is a transfer inside the tangential work (docs/model.md section 7), and computing it
 would need the tangential torque and the rotation increment of every contact at every step,
 which the file does not keep (frames hold snapshots, not time integrals). It is listed in
 ``NOT_DERIVABLE`` and never added to the balance.
@@ -43,7 +43,7 @@ SYMBOL = {
 NOT_DERIVABLE = {
     "rotation_energy_E_M": (
         "the paper's rotation energy E_M = sum T.dphi is a transfer inside the tangential work "
-        "(physics.md section 7), not a separate sink; the datasets do not keep the per-step "
+        "(docs/model.md section 7), not a separate sink; the datasets do not keep the per-step "
         "tangential torques and rotation increments it needs, so it is not derivable from a file "
         "and is never added to the balance"),
 }

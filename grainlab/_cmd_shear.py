@@ -58,7 +58,7 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
 
 
 def cmd_demo(args):
-    from grainlab.cli import _preset_path, positive_threads
+    from grainlab._args import _preset_path, positive_threads
 
     positive_threads("--threads", args.threads)
     from dem_core.checks import output_folder
@@ -83,7 +83,7 @@ def cmd_demo(args):
 
 
 def register(sub):
-    from grainlab.cli import threads_arg
+    from grainlab._args import threads_arg
 
     p = sub.add_parser("demo", help="prepare, consolidate and shear a small sample; write dataset and report")
     p.add_argument("-o", "--output", default="demo", help="output folder (default demo/)")

@@ -36,7 +36,7 @@ def cmd_sweep(args):
     from dem_core.checks import output_folder
     from dem_core.errors import SceneError
     from dem_core.sweep import PRESETS, plan_sweep, preset
-    from grainlab.cli import positive_int
+    from grainlab._args import positive_int
 
     positive_int("--workers", args.workers)
     positive_int("--threads-per-case", args.threads_per_case, allow_none=False)

@@ -79,6 +79,27 @@ def _meta_table(ds, path):
     return "\n".join(lines)
 
 
+def _pair_table(ds):
+    """The material pairs the contact pass used (dataset variables pair_*), or None for a
+    dataset written before they were stored."""
+    if "pair_friction" not in ds or "material_name" not in ds:
+        return None
+    raw = np.asarray(ds["material_name"].values)
+    names = [x.decode() if isinstance(x, bytes) else str(x) for x in
+             (raw if raw.ndim == 1 else [b"".join(r).rstrip(b"\0") for r in raw])]
+    cols = [("pair_friction", "mu"), ("pair_rolling_friction", "mu_r [m]"), ("pair_damping_normal", "Dn"),
+            ("pair_damping_tangential", "Dt"), ("pair_effective_modulus", "E* [Pa]"),
+            ("pair_effective_shear_modulus", "G* [Pa]")]
+    vals = {k: np.asarray(ds[k].values, dtype=float) for k, _l in cols if k in ds}
+    lines = ["| pair | " + " | ".join(l for k, l in cols if k in vals) + " |", "|---|" + "---|" * len(vals)]
+    for a in range(len(names)):
+        for b in range(a, len(names)):
+            if vals["pair_effective_modulus"][a, b] <= 0 if "pair_effective_modulus" in vals else False:
+                continue                      # two walls never meet
+            lines.append(f"| {names[a]} - {names[b]} | " + " | ".join(f"{vals[k][a, b]:.4g}" for k in vals) + " |")
+    return "\n".join(lines)
+
+
 def _df_markdown(df, float_fmt="{:.4g}"):
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -241,6 +262,9 @@ def make_report(paths, outdir, command=None, *, frame=-1, tolerance=1e-3, dpi=11
         shear = box and reached(ds, "shear")      # a shear box stopped before shearing is not
         w.add(f"## {'Run ' + str(k + 1) + ': ' if len(dss) > 1 else ''}{ds.attrs.get('title', label)}", "",
               _meta_table(ds, src), "")
+        pairs = _pair_table(ds)
+        if pairs:
+            w.add("Material pairs as the contact pass used them:", "", pairs, "")
         for note in _missing_notes(ds):
             w.add(f"> **{note}**", "")
         if not ds.sizes.get("time", 0):

@@ -1,4 +1,4 @@
-"""Shear-box response (physics.md section 8; paper Fig. 3, 6, 12): tau and epsilon_v against
+"""Shear-box response (docs/model.md section 8; paper Fig. 3, 6, 12): tau and epsilon_v against
 gamma, the stress ratio, peak and residual values, the dilation angle.
 
 Written against the names of ``dem_core.scenes.shear_names.SHEAR_TIME`` and ``SHEAR_ATTRS``.

@@ -507,8 +507,8 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
     ends = [0, n_ok - 1] if n_ok > 1 else [0]
     if ends:
         w.add("## Energies among the particles (paper Fig. 14)", "",
-              "The first and last case of the sweep, at their last frame; dissipation counted from the start of "
-              "shearing; the dashed lines bound the shear band.", "")
+              "The first and last case of the sweep, at u = 2.5 mm (the paper's snapshot) or their last frame; "
+              "dissipation counted from the start of shearing; the dashed lines bound the shear band.", "")
         for k in ends:
             path = os.path.join(folder, by_name[names[k]]["output"])
 
@@ -518,11 +518,36 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
                 ds = open_dataset(path)
                 idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
                        if p == phase_names(ds).index("shear")]
-                em = energy.maps(ds, idx[-1] if idx else -1, phase="shear")
+                from .report import _map_bins, _paper_snapshot
+
+                k = _paper_snapshot(ds, idx, idx[-1]) if idx else frame_index(ds, -1)
+                em = energy.maps(ds, k, phase="shear", bins=_map_bins(ds, k))
                 fields = [f for f in ("dissipated_total", "dissipated_sliding_friction", "dissipated_rolling_friction",
                                       "elastic") if f in em.fields]
                 return P.energy_maps_figure(em, fields)
             w.figure(build, f"sweep_energy_maps_{names[k]}.png", f"Energies among the particles: {labels[k]}")
+        w.add("## Force networks (paper Fig. 16)", "",
+              "The first and last case of the sweep, at the start of shearing and at u = 2.5 mm (or the last "
+              "shear frame), in a slab two diameters thick about the middle of the box.", "")
+        for k in ends:
+            path = os.path.join(folder, by_name[names[k]]["output"])
+
+            def network(path=path):
+                from energy._io import open_dataset
+
+                from .report import _paper_snapshot
+
+                ds = open_dataset(path)
+                idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
+                       if p == phase_names(ds).index("shear")]
+                if not idx:
+                    raise ValueError("no shear frames")
+                snap = _paper_snapshot(ds, idx, idx[-1])
+                return P.force_network_figure(ds, frames=sorted({idx[0], snap}))
+            if "contact_i" in energy.open_dataset(path):
+                w.figure(network, f"sweep_force_network_{names[k]}.png", f"Force network: {labels[k]}")
+            else:
+                w.add(f"*{labels[k]}: the dataset holds no contacts (output.contacts = false).*", "")
     w.add("## Cases", "", "| case | file | log | status | prepared | attempts |", "|---|---|---|---|---|---|")
     for c in man["cases"]:
         role = "yes" if c.get("prepares") else f"from `{c.get('seeded_from')}`"

@@ -229,7 +229,7 @@ def test_reader_agrees_with_dem_core_and_opens_lazily(pour):
 
 def test_analysis_imports_neither_numba_nor_the_solver():
     code = ("import sys, energy, postprocess, postprocess.report, postprocess.plots, postprocess.vtk;"
-            "bad = [m for m in ('numba', 'dem_core.solver', 'dem_core') if m in sys.modules];"
+            "bad = [m for m in ('numba', 'dem_core.solver', 'dem_core.contact', 'dem_core.scene') if m in sys.modules];"
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr

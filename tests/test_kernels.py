@@ -31,7 +31,7 @@ def test_effective_properties_like_and_rigid():
     rigid = Material("wall", rigid=True)
     assert effective_modulus(steel, rigid) == pytest.approx(e / (1 - 0.28 ** 2))
     g = steel.shear_modulus
-    # physics.md: for like materials 8 G* equals the paper's 2 (G/(2-nu) + G/(2-nu))
+    # docs/model.md: for like materials 8 G* equals the paper's 2 (G/(2-nu) + G/(2-nu))
     assert 8 * effective_shear_modulus(steel, steel) == pytest.approx(4 * g / (2 - 0.28))
 
 

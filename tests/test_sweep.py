@@ -210,8 +210,10 @@ def test_combined_dataset_and_report(base, tmp_path):
     for n in NAMES:
         assert f"| `{n}` |" in text
     assert "not drawn" not in text
-    for png in ("sweep_shear.png", "sweep_energy.png", "sweep_dissipation_shares.png"):
+    for png in ("sweep_shear.png", "sweep_energy.png", "sweep_dissipation_shares.png",
+                f"sweep_force_network_{NAMES[0]}.png", f"sweep_force_network_{NAMES[-1]}.png"):
         assert (rep / png).stat().st_size > 5_000
+    assert "## Force networks (paper Fig. 16)" in text and "| D/(σ_n A u) |" in text
     assert (rep / "sweep_combined.nc").is_file()
     # a folder that is not a sweep is refused
     assert main(["report", str(tmp_path), "-o", str(tmp_path / "r2")]) == 2

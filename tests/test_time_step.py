@@ -40,7 +40,7 @@ def pair(**kw):
 
 def test_paper_rule_is_formula_4_evaluated_literally():
     paper, rayleigh = by_hand()
-    # the figures physics.md and the README quote: 9.9e-8 s, 0.093 Rayleigh times
+    # the figures docs/model.md and the README quote: 9.9e-8 s, 0.093 Rayleigh times
     assert paper == pytest.approx(9.894e-8, rel=1e-3)
     assert paper / rayleigh == pytest.approx(0.0932, rel=1e-3)
     sim = pair(time_step_rule="paper", courant=1.0)

@@ -86,6 +86,16 @@ def test_the_split_reaches_the_dataset_the_balance_and_a_restart(tmp_path):
                                                      "output.frames=2", "output.samples=40"])
     path = tmp_path / "pour.nc"
     run(scene, str(path), progress=False, log=lambda *a: None)
+    # the pair table reaches the dataset as values, by material name
+    import xarray as xr
+
+    with xr.open_dataset(path) as ds:
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in ds["material_name"].values]
+        g, st = names.index("glass"), names.index("steel")
+        mu = ds["pair_friction"].values
+        assert mu[g, g] == 0.3 and mu[g, st] == mu[st, g] == 0.2
+        assert ds["pair_rolling_friction"].values[g, st] == 2.0e-5
+        assert ds["pair_damping_normal"].values[g, g] > 0 and ds["pair_friction"].attrs["units"] == "1"
     split = energy.contact_split(path)
     assert split is not None and FRICTION in split.attrs["terms"]
     tr = energy.terms(path)

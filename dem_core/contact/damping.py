@@ -1,4 +1,4 @@
-"""Viscous damping of the paper and the exact restitution curve e(Dn) (physics.md section 3).
+"""Viscous damping of the paper and the exact restitution curve e(Dn) (docs/model.md section 3).
 
 F_dn = -Cn v_n, Cn = Dn sqrt(6 m* E* sqrt(R* delta)); F_dt = -Ct v_t, Ct = Dt sqrt(6 m* E* sqrt(R* delta)).
 

@@ -1,4 +1,4 @@
-"""Hertz normal contact (physics.md section 3).
+"""Hertz normal contact (docs/model.md section 3).
 
 F_cn = Kn delta^(3/2) n with Kn = 4/3 E* sqrt(R*) (Hertz 1882; Johnson, Contact Mechanics, 1985).
 Kernels take ``sqrt_r_overlap`` = sqrt(R* delta) [m], computed once per contact and shared by

@@ -1,4 +1,4 @@
-"""Rolling friction (physics.md section 5): M_ij = -mu_r |F_cn| omega_i / |omega_i|.
+"""Rolling friction (docs/model.md section 5): M_ij = -mu_r |F_cn| omega_i / |omega_i|.
 
 The torque acts against the absolute spin of each sphere, so the contacts of one sphere all
 push the same way and add to one scalar strength S_i = sum_j mu_r |F_cn,ij| [N m]. It is applied

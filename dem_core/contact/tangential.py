@@ -1,4 +1,4 @@
-"""Tangential contact force: two models (physics.md section 4).
+"""Tangential contact force: two models (docs/model.md section 4).
 
 ``mindlin``: Mindlin-Deresiewicz incremental spring with per-contact history,
 dF_ct = -Kt du_t with Kt = 8 G* sqrt(R* delta) (Mindlin & Deresiewicz 1953; the no-slip

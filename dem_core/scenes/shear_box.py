@@ -1,4 +1,4 @@
-"""The direct shear box (ASTM D3080 style; physics.md sections 8-9, paper section 4).
+"""The direct shear box (ASTM D3080 style; docs/model.md sections 8-9, paper section 4).
 
 Geometry (x along the shear, y across, z up; the shear plane at z = z_p):
 

@@ -1,7 +1,7 @@
 """Names of the shear-box variables in a dataset (written by ``shear_box``, read by postprocess).
 
 Every entry: name -> (dimensions after ``time``, units, long_name). Formula 5 of the paper, in
-x-components of the forces the walls exert on the particles (physics.md section 8):
+x-components of the forces the walls exert on the particles (docs/model.md section 8):
 F_st = F_ntl - F_ntr - F_tt - F_ttf - F_ttr (upper half), F_sb = F_nbr - F_nbl + F_tb + F_tbf + F_tbr
 (lower half). Each term is sign x (x-force of one wall piece on the particles), with the sign
 chosen (+1 upper, -1 lower, times the formula's sign) so the term is the positive quantity the
