@@ -56,7 +56,7 @@ def register(subparsers):
                    help="instead of the throughput benchmark: the speed-against-error study (the demo "
                         "shear test on three independently prepared samples, the three tangential models, "
                         "Courant numbers 1, 0.5, 0.2, 0.1; each C's ensemble means against the spread of "
-                        "the samples at the finest; about 70 min on one core, 40 with --workers 2), "
+                        "the samples at the finest; about 90 min with --workers 2 on 2 cores), "
                         "written to reports/speed-vs-error/ (resumes the runs already complete there)")
     p.add_argument("--threading", action="store_true",
                    help="instead of the throughput benchmark: 1 against 2 threads under every Numba "

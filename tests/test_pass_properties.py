@@ -115,11 +115,12 @@ def rotation(seed):
 @pytest.mark.parametrize("tangential", ["mindlin", "coulomb_paper"])
 def test_rigid_motions_of_the_whole_state_move_the_forces_with_it(tangential):
     pos, radius, vel, spin = random_state(5)
-    ref = build(pos, radius, vel, spin, tangential=tangential, rolling=2e-5)
+    # (the laws of the balance test: their kernels are compiled once for the file)
+    ref = build(pos, radius, vel, spin, tangential=tangential)
     shift = np.array([0.37, -0.21, 0.05])
-    moved = build(pos + shift, radius, vel, spin, tangential=tangential, rolling=2e-5)
+    moved = build(pos + shift, radius, vel, spin, tangential=tangential)
     R = rotation(6)
-    turned = build(pos @ R.T, radius, vel @ R.T, spin @ R.T, tangential=tangential, rolling=2e-5)
+    turned = build(pos @ R.T, radius, vel @ R.T, spin @ R.T, tangential=tangential)
     assert abs(np.linalg.det(R) - 1.0) < 1e-12
     for _ in range(2):
         f0, t0, _ = loads(ref)
