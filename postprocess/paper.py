@@ -180,13 +180,12 @@ def _frame_displacement(ds, k):
 
 
 def _trend(x, y):
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 2:
-        return None
-    o = np.argsort(x[ok])
-    d = np.diff(y[ok][o])
-    return "grows" if np.all(d > 0) else ("falls" if np.all(d < 0) else "not monotonic")
+    """'grows', 'falls', 'not monotonic' or None (fewer than two points): the sweep report's
+    trend, without its count of steps."""
+    from .sweep_report import _trend as sweep_trend
+
+    t = sweep_trend(x, y)
+    return None if t == "-" else ("not monotonic" if t.startswith("not") or t == "constant" else t)
 
 
 def sweep_claims(friction, values: dict) -> list:

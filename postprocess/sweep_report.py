@@ -351,6 +351,12 @@ def _cell(v, fmt="{:.4g}"):
     return str(v)
 
 
+def _shear_frames(ds):
+    """Indices of a case's frames taken during its shear phase."""
+    shear = phase_names(ds).index("shear")
+    return [i for i, p in enumerate(np.asarray(ds["frame_phase"].values)) if p == shear]
+
+
 def _trend(x, y):
     """'grows', 'falls' or 'not monotonic' for y against increasing numeric x."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -515,10 +521,10 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
             def build(path=path):
                 from energy._io import open_dataset
 
-                ds = open_dataset(path)
-                idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
-                       if p == phase_names(ds).index("shear")]
                 from .report import _map_bins, _paper_snapshot
+
+                ds = open_dataset(path)
+                idx = _shear_frames(ds)
 
                 k = _paper_snapshot(ds, idx, idx[-1]) if idx else frame_index(ds, -1)
                 em = energy.maps(ds, k, phase="shear", bins=_map_bins(ds, k))
@@ -538,8 +544,7 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
                 from .report import _paper_snapshot
 
                 ds = open_dataset(path)
-                idx = [i for i, p in enumerate(np.asarray(ds["frame_phase"].values))
-                       if p == phase_names(ds).index("shear")]
+                idx = _shear_frames(ds)
                 if not idx:
                     raise ValueError("no shear frames")
                 snap = _paper_snapshot(ds, idx, idx[-1])

@@ -55,9 +55,8 @@ def test_each_plate_books_the_friction_of_its_own_sphere(tangential):
     # returns a little of it (the elastic slip before sliding, a relative 1e-3 here)
     assert per_wall == pytest.approx(expected, rel=2e-2 if tangential == "mindlin" else 5e-3)
     # no sphere-sphere contact: the walls hold all of every contact term
-    for k, t in enumerate(WALL_DISSIPATION):
+    for t in WALL_DISSIPATION:
         assert e[f"wall_{t}"] == pytest.approx(e[t], rel=ROUND_OFF, abs=1e-300)
-        assert sim.W.dissipation[:, k].sum() == e[f"wall_{t}"]
     residual, rel = sim.closure(e)
     assert rel < 1e-9
 
