@@ -3,6 +3,7 @@ from __future__ import annotations
 
 
 from .errors import SimulationError
+from .ledger import E_KR, E_KT
 from .output import RunWriter
 from .runner import run_phase
 from .scene import Scene
@@ -14,7 +15,7 @@ def health(sim, e=None) -> dict:
     residual, rel = sim.closure(e)
     return {"time": sim.time, "steps": sim.step, "closure_residual": residual,
             "closure_residual_relative": rel, "max_overlap_ratio": e["max_overlap_ratio"],
-            "kinetic": e["kinetic_translational"] + e["kinetic_rotational"],
+            "kinetic": e[E_KT] + e[E_KR],
             "wall_seconds": sim.wall_seconds, "compile_seconds": sim.compile_seconds}
 
 

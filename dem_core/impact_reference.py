@@ -38,13 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contact.damping import damping_from_restitution
+from .ledger import CONTACT_LEDGER, D_F, D_N, D_T, X_T
 from .materials import effective_modulus, effective_shear_modulus, hertz_impact, hertz_stiffness, sphere_mass
 from .scenes import impacts as scenes
 
 # the quantities compared: rebound (ratios) and ledger terms (over the impact energy)
 REBOUND = ("normal_restitution", "tangential_restitution", "spin")
-LEDGER = ("dissipated_normal_damping", "dissipated_tangential_damping",
-          "dissipated_sliding_friction", "tangential_spring_residue")
+LEDGER = CONTACT_LEDGER      # normal damping, tangential damping, sliding friction, spring residue
 ORDER_MIN = 1.9
 ORDER_COURANTS = (0.1, 0.05, 0.025, 0.0125, 0.00625)
 
@@ -169,8 +169,7 @@ def oblique_reference(angle, material="al_oxide", radius=0.0025, speed=3.9, mu=0
     return {"tangential_restitution": y[2] / vt0 if vt0 else 1.0, "spin": radius * y[3],
             "normal_restitution": -y[1] / w0, "contact_time": t, "switches": switches,
             "slipping_at_touch": slipping_at_touch, "impact_energy": energy0,
-            "dissipated_normal_damping": y[5], "dissipated_tangential_damping": y[6],
-            "dissipated_sliding_friction": y[7], "tangential_spring_residue": y[8],
+            D_N: y[5], D_T: y[6], D_F: y[7], X_T: y[8],
             "closure_error": closure}
 
 

@@ -37,8 +37,17 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from . import ledger as _ledger
 from ._config import LEAF
 from .contact.rolling import rolling_projection
+
+# the closing kick's per-chunk sums (solver.Work.kin): the kinetic and potential terms where the
+# term table keeps them, then the step's rolling-friction dissipation, the largest v^2 and its
+# particle; the per-particle rolling column of the energy maps
+K_EKT, K_EKR, K_EPOT = (_ledger.BY_NAME[t].source[1] for t in (_ledger.E_KT, _ledger.E_KR, _ledger.E_P))
+K_ROLL, K_VMAX2, K_IMAX = 3, 4, 5
+N_KIN = 6
+PP_ROLL = _ledger.PARTICLE_DISSIPATION.index(_ledger.D_R)
 
 COURANT_LIMIT = 1.0
 _PAR = dict(LEAF, parallel=True)
@@ -125,7 +134,7 @@ def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_s
                             + (roll_torque[i, 1] + my) * spin[i, 1]
                             + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
                 d_roll += d
-                dissipation[0, i, 3] += d
+                dissipation[0, i, PP_ROLL] += d
             roll_torque[i, 0] = mx
             roll_torque[i, 1] = my
             roll_torque[i, 2] = mz
@@ -142,12 +151,12 @@ def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_s
             ekr += 0.5 * inertia[i] * (spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2)
             epot -= mass[i] * (gravity[0] * position[i, 0] + gravity[1] * position[i, 1]
                                + gravity[2] * position[i, 2])
-    partial[c, 0] = ekt
-    partial[c, 1] = ekr
-    partial[c, 2] = epot
-    partial[c, 3] = d_roll
-    partial[c, 4] = vmax2
-    partial[c, 5] = imax
+    partial[c, K_EKT] = ekt
+    partial[c, K_EKR] = ekr
+    partial[c, K_EPOT] = epot
+    partial[c, K_ROLL] = d_roll
+    partial[c, K_VMAX2] = vmax2
+    partial[c, K_IMAX] = imax
 
 
 @njit(**_PAR)

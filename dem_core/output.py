@@ -22,7 +22,7 @@ import netCDF4
 import numpy as np
 
 from . import __version__, parts
-from .ledger import KIND, LONG_NAME, PARTICLE_DISSIPATION, TERMS, WALL_DISSIPATION
+from .ledger import E_N, E_T, KIND, LONG_NAME, PARTICLE_DISSIPATION, TERMS, WALL_DISSIPATION
 
 F8, I4, I1 = "f8", "i4", "i1"
 
@@ -363,7 +363,7 @@ class RunWriter:
         contacts = {}
         if sim._record_valid:
             c = sim.contacts()
-            e_c = c["elastic_normal"] + c["elastic_tangential"]
+            e_c = c[E_N] + c[E_T]
             wall = c["j"] >= n
             np.add.at(elastic, c["i"], np.where(wall, e_c, 0.5 * e_c))
             np.add.at(elastic, c["j"][~wall], 0.5 * e_c[~wall])

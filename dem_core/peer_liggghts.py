@@ -40,6 +40,8 @@ import time
 
 import numpy as np
 
+from .ledger import E_KT
+
 #: how to get the peer
 INSTALL_HINT = ("LIGGGHTS is not on PATH: on Debian or Ubuntu, `apt-get install liggghts openmpi-bin` "
                 "(LIGGGHTS-PUBLIC 3.8), then rerun `grainlab bench --peer liggghts`")
@@ -153,7 +155,7 @@ def parse_log(text: str) -> dict:
     loop, procs, steps, atoms = float(m.group(1)), int(m.group(2)), int(m.group(3)), int(m.group(4))
     return {"loop_seconds": loop, "ranks": procs, "steps": steps, "atoms": atoms,
             "mps": atoms * steps / loop,
-            "thermo": [{"step": int(r[0]), "kinetic_translational": r[2], "contacts": r[3] / 2.0}
+            "thermo": [{"step": int(r[0]), E_KT: r[2], "contacts": r[3] / 2.0}
                        for r in rows if len(r) == 4]}
 
 
@@ -189,7 +191,7 @@ def run_grainlab(state: dict, threads: int, ledger: str, steps: int, thermo_ever
 
     sim = bench.build_simulation(state, threads=threads, ledger=ledger)
     numba.set_num_threads(sim.threads)
-    thermo = [{"step": 0, "kinetic_translational": _grainlab_kinetic(sim),
+    thermo = [{"step": 0, E_KT: _grainlab_kinetic(sim),
                "contacts": float(bench._contact_counts(sim)["contacts"])}]
     loop = 0.0
     done = 0
@@ -200,7 +202,7 @@ def run_grainlab(state: dict, threads: int, ledger: str, steps: int, thermo_ever
         loop += time.perf_counter() - t0
         done += k
         c = bench._contact_counts(sim)
-        thermo.append({"step": done, "kinetic_translational": _grainlab_kinetic(sim),
+        thermo.append({"step": done, E_KT: _grainlab_kinetic(sim),
                        "contacts": float(c["contacts"])})
     n = sim.P.position.shape[0]
     return {"threads": sim.threads, "ledger": ledger, "loop_seconds": loop, "steps": steps, "atoms": n,
@@ -216,11 +218,11 @@ def compare_physics(peer: dict, ours: dict) -> dict:
         t = theirs.get(r["step"])
         if t is None or r["step"] == 0:
             continue
-        ke = (r["kinetic_translational"] - t["kinetic_translational"]) / max(t["kinetic_translational"], 1e-300)
+        ke = (r[E_KT] - t[E_KT]) / max(t[E_KT], 1e-300)
         cc = (r["contacts"] - t["contacts"]) / max(t["contacts"], 1.0)
         allowed = CONTACT_TOLERANCE * t["contacts"] + 2.0 * math.sqrt(t["contacts"])
-        rows.append({"step": r["step"], "kinetic_grainlab": r["kinetic_translational"],
-                     "kinetic_liggghts": t["kinetic_translational"], "kinetic_rel": ke,
+        rows.append({"step": r["step"], "kinetic_grainlab": r[E_KT],
+                     "kinetic_liggghts": t[E_KT], "kinetic_rel": ke,
                      "contacts_grainlab": r["contacts"], "contacts_liggghts": t["contacts"],
                      "contacts_rel": cc, "contacts_ok": abs(r["contacts"] - t["contacts"]) <= allowed})
     worst_ke = max((abs(r["kinetic_rel"]) for r in rows), default=math.nan)
@@ -240,7 +242,7 @@ def run_peer(state: dict, folder: str, steps: int = 20000, rounds: int = 2, thre
            "n": int(state["position"].shape[0]), "steps": steps, "rounds": rounds,
            "thermo_every": thermo_every, "machine": machine_info(), "git": git_state(),
            "threads": list(threads), "ledger": list(ledger), "runs": [], "liggghts": None,
-           "tolerances": {"kinetic_translational": KINETIC_TOLERANCE, "contacts": CONTACT_TOLERANCE}}
+           "tolerances": {E_KT: KINETIC_TOLERANCE, "contacts": CONTACT_TOLERANCE}}
     if exe is None:
         log("grainlab bench --peer liggghts: " + INSTALL_HINT + "; timing grainlab alone")
         out["liggghts"] = {"found": False, "hint": INSTALL_HINT}
@@ -327,7 +329,7 @@ def render_markdown(out: dict, command: str) -> str:
         tol = out["tolerances"]
         lines += ["", "## Do the engines agree on the physics?", "",
                   f"Against LIGGGHTS serial of round 1, at every {out['thermo_every']} steps: the largest relative "
-                  f"difference of the translational kinetic energy (tolerance {tol['kinetic_translational']:.0%}) "
+                  f"difference of the translational kinetic energy (tolerance {tol[E_KT]:.0%}) "
                   f"and of the number of sphere-sphere contacts N (tolerance {tol['contacts']:.0%} of N plus 2 sqrt(N), "
                   "the counting noise of two chaotic trajectories).", "",
                   "| run | round | kinetic energy | contacts | agree |", "|---|---|---|---|---|"]

@@ -32,12 +32,13 @@ from ._config import KERNEL
 from .contact.geometry import wall_overlap
 from .contact.tangential import TANGENTIAL_LAWS, has_spring
 from .contact.model import (D_I, D_J, D_MAX_OVERLAP, L_SEPARATION, N_DIAG, N_LEDGER, N_PP, N_REC, N_STATE, N_WALL_DISS, N_WALLACC, P_E,
-                            R_FN, R_FT, R_OVERLAP, R_SLIDING, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC,
+                            R_FN, R_FT, R_OVERLAP, R_SLIDING, S_CONTACTS, S_MAX_OVERLAP, S_SLIDING,
+                            S_WALL_CONTACTS, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC,
                             ContactSpec, build_contact_pass)
-from .ledger import WALL_DISSIPATION
+from .ledger import E_N, E_P, E_T, TABLE, WALL_DISSIPATION, X_T
 from .errors import GrainlabWarning, SceneError, SimulationError
 from .threads import available_cores, choose_threads  # noqa: F401 - available_cores is API
-from .integrate import integrators, reduce_chunks, servo_velocities
+from .integrate import K_IMAX, K_ROLL, K_VMAX2, N_KIN, integrators, reduce_chunks, servo_velocities
 from .walls import MOTION_MODES
 
 STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
@@ -45,7 +46,6 @@ STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
 #   "total": spring + tangential dashpot (the default; friction never exceeds Coulomb)
 #   "spring": the spring alone, the dashpot added outside (the paper's Formula 1 as written)
 COULOMB_LIMITS = {"total": True, "spring": False}
-N_KIN = 6
 
 
 class Particles(NamedTuple):
@@ -192,10 +192,10 @@ def build_stepper(spec: ContactSpec):
             imax = -1
             for c in range(n_chunks):
                 if ROLLING:
-                    K.glob[0] += K.kin[c, 3]
-                if not (K.kin[c, 4] <= vmax2):
-                    vmax2 = K.kin[c, 4]
-                    imax = int(K.kin[c, 5])
+                    K.glob[0] += K.kin[c, K_ROLL]
+                if not (K.kin[c, K_VMAX2] <= vmax2):
+                    vmax2 = K.kin[c, K_VMAX2]
+                    imax = int(K.kin[c, K_IMAX])
             worst_ov = 0.0
             wi = -1
             wj = -1
@@ -868,33 +868,26 @@ class Simulation:
         from overlaps); dissipation and boundary work are cumulative since t = 0.
         """
         K = self.K
-        kin = K.kin.sum(axis=0)
-        st = K.state.sum(axis=0)
-        led = K.ledger.sum(axis=0)
         pot_ref = -float(np.dot(self.P.mass.sum() * self.gravity, self.potential_reference))
-        e = {
-            "kinetic_translational": float(kin[0]),
-            "kinetic_rotational": float(kin[1]),
-            "potential_gravity": float(kin[2]) - pot_ref,
-            "elastic_normal": float(st[0]),
-            "elastic_tangential": float(st[1]),
-            "dissipated_normal_damping": float(led[0]),
-            "dissipated_tangential_damping": float(led[1]),
-            "dissipated_sliding_friction": float(led[2]),
-            "tangential_spring_residue": float(led[3]),
-            "dissipated_rolling_friction": float(K.glob[0]),
-            "work_boundary": float(self.W.work.sum()),
-        }
+        # each term from where the term table says the solver keeps it
+        sources = {"kin": K.kin.sum(axis=0), "state": K.state.sum(axis=0),
+                   "ledger": K.ledger.sum(axis=0), "glob": K.glob}
+        e = {}
+        for term in TABLE:
+            array, col = term.source
+            e[term.name] = float(self.W.work.sum()) if array == "wall_work" else float(sources[array][col])
+        e[E_P] -= pot_ref
+        st = sources["state"]
         # the sphere-wall part of each contact term (the rest is sphere-sphere)
         wall_part = self.W.dissipation.sum(axis=0)
         for k, t in enumerate(WALL_DISSIPATION):
             e[f"wall_{t}"] = float(wall_part[k])
         e["max_approach_speed"] = self.max_approach_speed
         e["steps_per_contact"] = self.steps_per_contact
-        e["contacts"] = int(st[2])
-        e["wall_contacts"] = int(st[3])
-        e["sliding_contacts"] = int(st[4])
-        e["max_overlap_ratio"] = float(st[5])
+        e["contacts"] = int(st[S_CONTACTS])
+        e["wall_contacts"] = int(st[S_WALL_CONTACTS])
+        e["sliding_contacts"] = int(st[S_SLIDING])
+        e["max_overlap_ratio"] = float(st[S_MAX_OVERLAP])
         return e
 
     def closure(self, e=None, e0=None) -> tuple:
@@ -961,8 +954,8 @@ class Simulation:
         wet = (WP.hist[wsel, col] if (col is not None and has_spring(self.spec.wall_tangential))
                else np.zeros(wsel.size))
         return {
-            "elastic_normal": np.concatenate([en, wen]),
-            "elastic_tangential": np.concatenate([et, wet]),
+            E_N: np.concatenate([en, wen]),
+            E_T: np.concatenate([et, wet]),
             "i": np.concatenate([P.pid[i], P.pid[wi]]),
             "j": np.concatenate([P.pid[j], n + ww]),
             "overlap": np.concatenate([ov, wov]),
@@ -1136,7 +1129,7 @@ def restore(sim, ck: dict) -> None:
     W.impulse[...] = ck["wall_impulse"]
     # checkpoints older than the per-wall split restart it at zero
     W.dissipation[...] = ck["wall_dissipation"] if "wall_dissipation" in ck else 0.0
-    W.dissipation[:, WALL_DISSIPATION.index("tangential_spring_residue")] += switched_wall_energy
+    W.dissipation[:, WALL_DISSIPATION.index(X_T)] += switched_wall_energy
     K.dissipation[...] = 0.0
     K.dissipation[0][inv] = ck["particle_dissipation"]
     sim._initial_forces()

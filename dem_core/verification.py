@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .contact.params import Interaction
+from .ledger import D_F, D_R, E_KR, E_KT, E_N, E_P
 from .impact_reference import convergence as ledger_convergence
 from .impact_reference import ORDER_MIN, oblique_reference, print_convergence
 from .watchdog import MIN_STEPS_PER_CONTACT
@@ -422,8 +423,8 @@ def _energy_gas(courant, n, seed, speed=0.5, box=0.016):
 
 
 def _total_energy(e):
-    return (e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic_normal"]
-            + e["potential_gravity"])
+    return (e[E_KT] + e[E_KR] + e[E_N]
+            + e[E_P])
 
 
 def energy_conservation(courants=ENERGY_COURANTS, steps=100_000, n=216, seed=1,
@@ -543,7 +544,7 @@ def sliding_friction(courant=None, fine_steps=200, coarse=1000) -> SlidingResult
     phi = float(np.sum(0.5 * (spins[1:] + spins[:-1]) * np.diff(times)))
     slip = float(s["position"][0, 0]) - x0 - SLIDE_RADIUS * phi - u_el
     fn = m * g
-    booked = sim.energies()["dissipated_sliding_friction"]
+    booked = sim.energies()[D_F]
     expected = SLIDE_FRICTION * fn * slip
     T = sim.time
     rigid = SLIDE_FRICTION * fn * (SLIDE_SPEED * T - 1.75 * SLIDE_FRICTION * g * T * T)
@@ -601,7 +602,7 @@ def rolling_friction(courant=None, chunk=100) -> RollingResult:
     (t1, w1), (t2, w2) = (t[-3], w[-3]), (t[-2], w[-2])
     stop = t2 + w2 * (t2 - t1) / (w1 - w2)
     e = sim.energies()
-    res = RollingResult(C, stop, expected, e["dissipated_rolling_friction"], 0.5 * inertia * ROLL_SPIN ** 2)
+    res = RollingResult(C, stop, expected, e[D_R], 0.5 * inertia * ROLL_SPIN ** 2)
     res.checks = [
         Check("rolling", "stop time [s] vs I w0/(mu_r m g)", expected, stop, TOL_ROLLING),
         Check("rolling", "D_rolling [J] vs 1/2 I w0^2", res.initial_energy, res.dissipated, TOL_ROLLING),

@@ -24,19 +24,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._io import open_dataset, phase_names, phase_start, wall_names
+from ._io import ledger_names, open_dataset, phase_names, phase_start, wall_names
 
 KINDS = ("state", "dissipation", "model", "work")
 
 #: short symbols for the known terms (a term without one is shown by its name)
 SYMBOL = {
-    "kinetic_translational": "E_kt", "kinetic_rotational": "E_kr", "potential_gravity": "E_p",
-    "elastic_normal": "E_n", "elastic_tangential": "E_t", "elastic_rolling": "E_r",
-    "elastic_cohesion": "E_c",
-    "dissipated_normal_damping": "D_n", "dissipated_tangential_damping": "D_t",
-    "dissipated_sliding_friction": "D_f", "tangential_spring_residue": "X_t",
-    "dissipated_rolling_friction": "D_r", "dissipated_global_damping": "D_g",
-    "work_boundary": "W_b", "work_external": "W_ext",
+    # the ledger's terms, from its term table, and symbols for terms a future solver may add
+    **ledger_names.SYMBOL,
+    "elastic_rolling": "E_r", "elastic_cohesion": "E_c", "dissipated_global_damping": "D_g",
+    "work_external": "W_ext",
 }
 
 #: diagnostics of the paper a dataset cannot give, with the reason

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dem_core.ledger import D_F, D_N, D_R, D_T, E_KR, E_P, variable
 import energy
 from energy._io import open_dataset
 
@@ -122,9 +123,9 @@ def run_claims(ds, emaps=None) -> list:
                          "(sampled forces)" if wn + wt else "no work", NO_NUMBER,
                          "the paper draws the contribution without a number"))
     if W > 0:
-        friction_terms = ["dissipated_sliding_friction"]
+        friction_terms = [D_F]
         if str(ds.attrs.get("tangential_model", "")) == "coulomb":
-            friction_terms.append("dissipated_tangential_damping")      # the regularised law's sub-cap friction
+            friction_terms.append(D_T)      # the regularised law's sub-cap friction
         friction = sum(float(tr[t].values[-1]) for t in friction_terms if t in tr)
         cs = energy.contact_split(ds, "shear")
         walls = sum(float(cs[f"{t}_walls"].values[-1]) for t in friction_terms
@@ -137,16 +138,16 @@ def run_claims(ds, emaps=None) -> list:
         dstate = float(s["state_change"])
         out.append(Claim("Fig. 8b, c", "the other energies are small beside it (their own scales)",
                          f"change of kinetic + elastic + potential energy {abs(dstate) / W:.1%} of the work; "
-                         f"normal damping {float(tr['dissipated_normal_damping'].values[-1]) / W:.1%}",
+                         f"normal damping {float(tr[D_N].values[-1]) / W:.1%}",
                          AGREES if abs(dstate) / W < 0.1 else DIFFERS, "'small': below 10 % of the work"))
     elastic = sum(np.asarray(tr[t].values, dtype=float) for t in energy.term_names(ds, "state") if t.startswith("elastic"))
     r_el = _corr(at_shear(elastic), c["tau"].values)
     out.append(Claim("Fig. 13", "the change in elastic energy follows the shear stress curve",
                      f"correlation of the elastic energy with tau over the shear: r = {r_el:.2f}",
                      AGREES if r_el >= 0.7 else DIFFERS, "'follows': r >= 0.7"))
-    if "potential_gravity" in tr and "h" in c:
-        r_p = _corr(at_shear(tr["potential_gravity"].values), c["h"].values)
-        dp = float(tr["potential_gravity"].values[-1])
+    if E_P in tr and "h" in c:
+        r_p = _corr(at_shear(tr[E_P].values), c["h"].values)
+        dp = float(tr[E_P].values[-1])
         out.append(Claim("Fig. 13j", "the potential energy varies little and follows the vertical position of the top",
                          f"correlation with the cap displacement r = {r_p:.2f}; change {abs(dp) / W:.2%} of the work"
                          if W else f"r = {r_p:.2f}",
@@ -220,11 +221,11 @@ def sweep_claims(friction, values: dict) -> list:
                          AGREES if concave else DIFFERS, "the slope must fall from each interval to the next"))
     row("Fig. 13", "the energy dissipated during shear grows with the friction coefficient", "shear_dissipation",
         "total dissipation D [J]")
-    row("Fig. 13e", "more energy dissipates by friction as mu grows", "energy_dissipated_sliding_friction",
+    row("Fig. 13e", "more energy dissipates by friction as mu grows", variable(D_F),
         "sliding friction D_f [J]")
     row("Fig. 13h", "rolling prevails at high friction: more rolling-friction dissipation",
-        "energy_dissipated_rolling_friction", "rolling friction D_r [J]")
-    row("Fig. 13b", "rolling motion prevails over sliding for high friction coefficients", "energy_kinetic_rotational",
+        variable(D_R), "rolling friction D_r [J]")
+    row("Fig. 13b", "rolling motion prevails over sliding for high friction coefficients", variable(E_KR),
         "change of rotational kinetic energy [J]")
     return out
 

@@ -35,6 +35,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
+from dem_core.ledger import D_F
 import energy
 from energy._io import frame_index, is_shear, open_dataset, wall_names
 
@@ -498,7 +499,7 @@ def contact_split_figure(ds, phase=None, min_share=0.05, max_walls=5):
     names = split.attrs["terms"].split(", ")
     fig, ax = _figure(1, 2, 12, 4.6, width_ratios=[3, 2])
     a = ax[0, 0]
-    term = "dissipated_sliding_friction" if "dissipated_sliding_friction" in names else names[0]
+    term = D_F if D_F in names else names[0]
     per_wall = split[f"{term}_wall"].values
     walls_total = float(abs(split[f"{term}_walls"].values[-1])) if x.size else 0.0
     layers = [("sphere-sphere", split[f"{term}_spheres"].values)]

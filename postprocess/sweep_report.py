@@ -36,6 +36,7 @@ import shlex
 
 import numpy as np
 
+from dem_core.ledger import D_F, D_R
 import energy
 from energy._io import attr_json, frame_index, phase_names
 
@@ -528,8 +529,7 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
 
                 k = _paper_snapshot(ds, idx, idx[-1]) if idx else frame_index(ds, -1)
                 em = energy.maps(ds, k, phase="shear", bins=_map_bins(ds, k))
-                fields = [f for f in ("dissipated_total", "dissipated_sliding_friction", "dissipated_rolling_friction",
-                                      "elastic") if f in em.fields]
+                fields = [f for f in ("dissipated_total", D_F, D_R, "elastic") if f in em.fields]
                 return P.energy_maps_figure(em, fields)
             w.figure(build, f"sweep_energy_maps_{names[k]}.png", f"Energies among the particles: {labels[k]}")
         w.add("## Force networks (paper Fig. 16)", "",

@@ -10,3 +10,5 @@ ENERGY_DRIFT = 1e-2     # |dE|/E per 1e5 steps, undamped frictionless gas, C = 0
 ENERGY_ORDER = 0.5      # |p - 2| for the observed order of the energy error in dt
 ORACLE = 1e-7           # the oblique-impact oracle against its own limits and tolerance changes
 LEDGER_ORDER = 1.9      # observed order in dt of every rebound quantity and ledger term of the oblique impacts
+STEP_MEANS = 1e-5       # the kernel's series for the step means of delta^(1/4) and sqrt(delta) (< 2e-6 of
+                        # the coefficient) against the reference's quadratures, relative to the largest value

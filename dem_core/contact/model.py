@@ -15,6 +15,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit, prange
 
+from .. import ledger as _ledger
 from .._config import KERNEL
 from .._math import cross3, rotate_rescale_tangent
 from .damping import dashpot_interval_factor, viscous_coefficient
@@ -47,10 +48,14 @@ HISTORY_SLOTS = {
 }
 
 # per-chunk cumulative ledger columns (contact-level dissipation)
-L_NORMAL_DAMPING, L_TANGENTIAL_DAMPING, L_FRICTION, L_SEPARATION = range(4)
-N_LEDGER = 4
+# (derived from the term table: the column of each contact term in ledger.CONTACT_LEDGER)
+L_NORMAL_DAMPING, L_TANGENTIAL_DAMPING, L_FRICTION, L_SEPARATION = (
+    _ledger.column(t) for t in (_ledger.D_N, _ledger.D_T, _ledger.D_F, _ledger.X_T))
+N_LEDGER = len(_ledger.CONTACT_LEDGER)
 # per-chunk state columns (written on sample steps)
-S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_CONTACTS, S_WALL_CONTACTS, S_SLIDING, S_MAX_OVERLAP = range(6)
+# (the elastic terms where the term table keeps them, then the contact counts and largest overlap)
+S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL = (_ledger.BY_NAME[t].source[1] for t in (_ledger.E_N, _ledger.E_T))
+S_CONTACTS, S_WALL_CONTACTS, S_SLIDING, S_MAX_OVERLAP = 2, 3, 4, 5
 N_STATE = 6
 # per-chunk diagnostics: max overlap ratio and the pair that has it (each step), and the
 # largest approach speed of any contact since the caller last reset it (a running maximum)
@@ -61,11 +66,13 @@ N_DIAG = 4
 # increments of the wall's contacts in the order of WALL_DISSIPATION (ledger.py): normal
 # damping, tangential damping, sliding friction, spring work released at separation
 W_FN, W_FT, W_K, W_NC, W_FEL, W_DISS = 0, 3, 6, 7, 8, 9
-N_WALL_DISS = 4
+N_WALL_DISS = len(_ledger.WALL_DISSIPATION)
 N_WALLACC = W_DISS + N_WALL_DISS
 # per-particle dissipation shares (energy maps)
-PP_NORMAL_DAMPING, PP_TANGENTIAL_DAMPING, PP_FRICTION, PP_ROLLING, PP_SEPARATION = range(5)
-N_PP = 5
+PP_NORMAL_DAMPING, PP_TANGENTIAL_DAMPING, PP_FRICTION, PP_ROLLING, PP_SEPARATION = (
+    _ledger.PARTICLE_DISSIPATION.index(t) for t in (_ledger.D_N, _ledger.D_T, _ledger.D_F, _ledger.D_R,
+                                                    _ledger.X_T))
+N_PP = len(_ledger.PARTICLE_DISSIPATION)
 # per-contact record columns (frames)
 R_FN, R_FT, R_OVERLAP, R_SLIDING = 0, 1, 4, 5
 N_REC = 6
@@ -510,10 +517,10 @@ def _add_share(share, k, d_nd, d_td, d_fr, released):
 def _add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
     """Book a sphere-wall contact's ledger increments to wall w (the split of the ledger
     between sphere-sphere and sphere-wall contacts)."""
-    wacc[w, W_DISS] += d_nd
-    wacc[w, W_DISS + 1] += d_td
-    wacc[w, W_DISS + 2] += d_fr
-    wacc[w, W_DISS + 3] += released
+    wacc[w, W_DISS + L_NORMAL_DAMPING] += d_nd
+    wacc[w, W_DISS + L_TANGENTIAL_DAMPING] += d_td
+    wacc[w, W_DISS + L_FRICTION] += d_fr
+    wacc[w, W_DISS + L_SEPARATION] += released
 
 
 @lru_cache(maxsize=None)

@@ -29,6 +29,7 @@ import time as _time
 import numpy as np
 
 from ..errors import SceneError, SimulationError
+from ..ledger import E_KT, E_N
 from ..output import RunWriter, portable_path
 from ..runner import run_phase
 from ..walls import Wall
@@ -318,7 +319,7 @@ class ShearBox:
         def settled(s):
             # translational kinetic energy only: a frictionless sphere keeps a free spin that
             # never decays and does not move the packing
-            ek = s.energies()["kinetic_translational"]
+            ek = s.energies()[E_KT]
             return s.time > 1.5 * t_fall and ek < ratio * lift
 
         steps = max(1, int(t_max / sim.dt))
@@ -344,9 +345,9 @@ class ShearBox:
 
         def done(s):
             e = s.energies()
-            ek = e["kinetic_translational"]     # free spins of frictionless spheres never decay
+            ek = e[E_KT]     # free spins of frictionless spheres never decay
             load = self.cap_load()
-            good = abs(load - target) <= tol * target and ek < ratio * max(e["elastic_normal"], 1e-300)
+            good = abs(load - target) <= tol * target and ek < ratio * max(e[E_N], 1e-300)
             state["ok"] = state["ok"] + 1 if good else 0
             return state["ok"] >= 5
         # an upper bound from the settling of a column: many wave transits
@@ -541,16 +542,16 @@ def analyse(path_or_ds, residual_fraction=0.2):
     # rest, the first 2 % of the displacement) is a real momentum change, F_st - F_sb = dPx/dt
     steady = u >= 0.02 * np.nanmax(u)
     # closure over the shear phase (relative to the work done on the particles by the walls)
-    from ..ledger import DISSIPATION, MODEL, STATE
+    from ..ledger import DISSIPATION, TERMS, W_B, closure, variable
 
     t0 = np.flatnonzero(shear)[0]
     first = ds.isel(time=max(t0 - 1, 0))
     last = ds.isel(time=np.flatnonzero(shear)[-1])
-    d_state = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in STATE)
-    d_diss = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in DISSIPATION)
-    d_model = sum(float(last[f"energy_{t}"] - first[f"energy_{t}"]) for t in MODEL)
-    work = float(last["energy_work_boundary"] - first["energy_work_boundary"])
-    residual = work - d_state - d_diss - d_model
+    before = {t: float(first[variable(t)]) for t in TERMS}
+    after = {t: float(last[variable(t)]) for t in TERMS}
+    residual, _rel = closure(after, before)
+    work = after[W_B] - before[W_B]
+    d_diss = sum(after[t] - before[t] for t in DISSIPATION)
     return {
         "peak_stress_ratio": float(ratio[k]), "shear_strain_at_peak": float(gamma[k]),
         "vertical_strain_at_peak": float(ev[k]), "displacement_at_peak": float(u[k]),
