@@ -5,7 +5,7 @@ from __future__ import annotations
 def _preset_path(name):
     """A scene file, or the file of a preset shipped with the package; None if neither."""
     from dem_core.errors import SceneError
-    from dem_core.sweep import scene_path
+    from dem_core.scenes import scene_path
 
     try:
         return scene_path(name)

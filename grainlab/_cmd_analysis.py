@@ -53,7 +53,7 @@ def _sweep_folder(args):
     """The sweep folder named by ``args.runs`` (one directory holding ``sweep.json``), else None."""
     if len(args.runs) != 1 or not os.path.isdir(args.runs[0]):
         return None
-    from dem_core.sweep import MANIFEST
+    from lab.sweep import MANIFEST
 
     if not os.path.isfile(os.path.join(args.runs[0], MANIFEST)):
         return None

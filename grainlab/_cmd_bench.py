@@ -1,4 +1,4 @@
-"""``grainlab bench``: the throughput benchmark (``dem_core.bench``), written to reports/bench/."""
+"""``grainlab bench``: the throughput benchmark (``lab.bench``), written to reports/bench/."""
 from __future__ import annotations
 
 import shlex
@@ -115,7 +115,7 @@ def _command(args) -> str:
 
 
 def cmd_speed_vs_error(args):
-    from dem_core import speed_error
+    from lab import speed_error
 
     if args.workers < 1:
         print("grainlab bench: --workers must be at least 1", file=sys.stderr)
@@ -132,7 +132,7 @@ def cmd_speed_vs_error(args):
 def cmd_threading(args):
     import os
 
-    from dem_core import bench_threads
+    from lab import bench_threads
     from dem_core.checks import output_folder
 
     state = _one_state(args, "grainlab bench --threading")
@@ -165,7 +165,7 @@ def _write_report(out_dir, name, out, text):
 def _one_state(args, prog):
     import os
 
-    from dem_core import bench
+    from lab import bench
 
     if args.state:
         if not os.path.isfile(args.state[0]):
@@ -183,7 +183,7 @@ def _one_state(args, prog):
 def cmd_peer(args):
     import os
 
-    from dem_core import bench, peer_liggghts
+    from lab import bench, peer_liggghts
     from dem_core.checks import output_folder
 
     prog = "grainlab bench --peer liggghts"
@@ -216,7 +216,7 @@ def cmd_peer(args):
 
 
 def cmd_bench(args):
-    from dem_core.bench import BenchOptions, Protocol, run_benchmark
+    from lab.bench import BenchOptions, Protocol, run_benchmark
 
     if args.speed_vs_error:
         return cmd_speed_vs_error(args)
@@ -239,7 +239,7 @@ def cmd_bench(args):
     tiled = [] if args.no_tiled else list(args.tiled or [100000])
     if args.million:
         tiled.append(1000000)
-    from dem_core.bench import SETTLE_STEPS
+    from lab.bench import SETTLE_STEPS
 
     settle = args.settle if args.settle is not None else (0 if args.quick else SETTLE_STEPS)
     if settle < 0:

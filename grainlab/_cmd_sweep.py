@@ -1,4 +1,4 @@
-"""``grainlab sweep``: parameter studies of shear-box scenes on Dask (see ``dem_core.sweep``).
+"""``grainlab sweep``: parameter studies of shear-box scenes on Dask (see ``lab.sweep``).
 
 Imported by ``grainlab.cli`` for every command, so nothing heavy (dask, numba) is imported at
 load time.
@@ -35,7 +35,7 @@ def _command_line(args) -> str:
 def cmd_sweep(args):
     from dem_core.checks import output_folder
     from dem_core.errors import SceneError
-    from dem_core.sweep import PRESETS, plan_sweep, preset
+    from lab.sweep import PRESETS, plan_sweep, preset
     from grainlab._args import positive_int
 
     positive_int("--workers", args.workers)
@@ -84,7 +84,7 @@ def cmd_sweep(args):
     except ImportError:
         print("grainlab sweep needs dask.distributed: pip install 'grainlab[dask]'", file=sys.stderr)
         return 2
-    from dem_core.sweep import run_sweep
+    from lab.sweep import run_sweep
 
     if not args.quiet:
         print(plan.describe(), file=sys.stderr)

@@ -180,12 +180,28 @@ def _frame_displacement(ds, k):
     return float(np.interp(float(ds["frame_time"].values[k]), np.asarray(ds["time"].values, dtype=float), u))
 
 
-def _trend(x, y):
-    """'grows', 'falls', 'not monotonic' or None (fewer than two points): the sweep report's
-    trend, without its count of steps."""
-    from .sweep_report import _trend as sweep_trend
+def trend(x, y):
+    """'grows', 'falls', 'constant', 'not monotonic (k of n steps up)' or '-' (fewer than two
+    points) for y against increasing numeric x (the sweep report's trend column)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 2:
+        return "-"
+    o = np.argsort(x[ok])
+    d = np.diff(y[ok][o])
+    if np.all(d == 0):
+        return "constant"
+    if np.all(d > 0):
+        return "grows"
+    if np.all(d < 0):
+        return "falls"
+    up = int((d > 0).sum())
+    return f"not monotonic ({up} of {d.size} steps up)"
 
-    t = sweep_trend(x, y)
+
+def _trend(x, y):
+    """The trend of a claim: 'grows', 'falls', 'not monotonic' or None (fewer than two points)."""
+    t = trend(x, y)
     return None if t == "-" else ("not monotonic" if t.startswith("not") or t == "constant" else t)
 
 

@@ -41,6 +41,7 @@ import energy
 from energy._io import attr_json, frame_index, phase_names
 
 from . import shear as _shear
+from .paper import trend
 
 #: shear-phase series carried into the combined dataset (dataset name -> combined name)
 SERIES = {"shear_stress": "shear_stress", "stress_ratio": "stress_ratio", "normal_stress": "normal_stress",
@@ -49,7 +50,7 @@ SERIES = {"shear_stress": "shear_stress", "stress_ratio": "stress_ratio", "norma
 
 
 def _manifest(folder):
-    from dem_core.sweep import read_manifest  # noqa: PLC0415 - the manifest format lives with the engine
+    from lab.sweep import read_manifest  # noqa: PLC0415 - the manifest format lives with the engine
 
     return read_manifest(folder)
 
@@ -358,24 +359,6 @@ def _shear_frames(ds):
     return [i for i, p in enumerate(np.asarray(ds["frame_phase"].values)) if p == shear]
 
 
-def _trend(x, y):
-    """'grows', 'falls' or 'not monotonic' for y against increasing numeric x."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 2:
-        return "-"
-    o = np.argsort(x[ok])
-    d = np.diff(y[ok][o])
-    if np.all(d == 0):
-        return "constant"
-    if np.all(d > 0):
-        return "grows"
-    if np.all(d < 0):
-        return "falls"
-    up = int((d > 0).sum())
-    return f"not monotonic ({up} of {d.size} steps up)"
-
-
 def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, points=201):
     """Write ``outdir/README.md`` (and PNG figures, and ``sweep_combined.nc``) for a sweep folder;
     returns the path of the report."""
@@ -483,7 +466,7 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
                 if arr.ndim == 2:   # a series: its last finite value
                     vals = np.array([r[np.isfinite(r)][-1] if np.isfinite(r).any() else np.nan for r in arr])
                 fmt = "{:.1%}" if key.startswith("share_") else "{:.4g}"
-                w.add(f"| {lab} | " + " | ".join(_cell(float(x), fmt) for x in vals) + f" | {_trend(xs, vals)} |")
+                w.add(f"| {lab} | " + " | ".join(_cell(float(x), fmt) for x in vals) + f" | {trend(xs, vals)} |")
             w.add("")
             if "friction" in v["key"]:
                 from .paper import sweep_claims, to_markdown

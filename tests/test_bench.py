@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from dem_core import bench
+from lab import bench
 from dem_core.scenes.generate import lattice_pack
 
 
@@ -156,7 +156,7 @@ def test_cli_registers_bench():
 def test_cli_speed_vs_error_calls_the_study(monkeypatch, tmp_path):
     import argparse
 
-    from dem_core import speed_error
+    from lab import speed_error
     from grainlab import _cmd_bench
 
     seen = {}

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dem_core import GrainlabWarning, Interaction, Material, Simulation, SimulationError, box_walls
-from dem_core import impact_reference as R
+from lab import impact_reference as R
 from dem_core import watchdog as wd
 from dem_core.materials import effective_modulus, hertz_impact, sphere_mass
 from dem_core.scenes import impacts as scenes

@@ -6,8 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from dem_core import bench
-from dem_core import peer_liggghts as pl
+from lab import bench
+from lab import peer_liggghts as pl
 from dem_core.contact.damping import damping_from_restitution
 from dem_core.scenes.generate import lattice_pack
 

@@ -140,7 +140,7 @@ def test_watchdog_names_step_and_particles():
 
 def test_pour_closure_order_command_reports_second_order():
     """The closure-order table (grainlab verify --closure) on a shortened pour."""
-    from dem_core.verification import closure_convergence
+    from lab.verification import closure_convergence
 
     rows = closure_convergence("pour", courants=(0.2, 0.1),
                                overrides=["simulation.duration=0.04", "particles.generate.count=300"])

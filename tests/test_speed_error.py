@@ -10,7 +10,7 @@ from test_sweep import TINY  # the sweep tests' tiny shear scene
 
 
 def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):
-    from dem_core.speed_error import run
+    from lab.speed_error import run
 
     out = str(tmp_path / "sve")
     rows = run(out, scene="demo", courants=(0.5, 0.25), models=("mindlin",), seeds=(7, 8), overrides=TINY,
@@ -44,7 +44,7 @@ def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):
 
 
 def test_the_study_refuses_a_single_seed(tmp_path):
-    from dem_core.speed_error import run
+    from lab.speed_error import run
 
     with pytest.raises(ValueError, match="at least two seeds"):
         run(str(tmp_path), seeds=(7,), out=open(os.devnull, "w"))

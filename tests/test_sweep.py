@@ -1,4 +1,4 @@
-"""Parameter studies on Dask (dem_core.sweep, grainlab sweep, grainlab report DIR).
+"""Parameter studies on Dask (lab.sweep, grainlab sweep, grainlab report DIR).
 
 One real 4-case sweep of a tiny shear box (150 spheres, one prepared sample) runs on a
 LocalCluster of 2 worker processes (module fixture); the failure/resume and existing-scheduler
@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from dem_core.errors import SceneError  # noqa: E402
-from dem_core.sweep import (case_name, dataset_status, dimension_names, local_cluster,  # noqa: E402
+from lab.sweep import (case_name, dataset_status, dimension_names, local_cluster,  # noqa: E402
                             plan_sweep, preset, read_manifest, run_sweep, split_values)
 from grainlab.cli import main  # noqa: E402
 
@@ -229,7 +229,7 @@ def test_failure_is_contained_and_rerun_resumes(base, client, tmp_path):
     def flaky(spec):
         if spec["name"] == failing:
             raise RuntimeError("injected failure")
-        from dem_core.sweep import run_case
+        from lab.sweep import run_case
 
         return run_case(spec)
 

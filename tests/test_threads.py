@@ -96,7 +96,7 @@ def test_threading_bench_columns_crossover_and_verdict():
     """The benchmark's pieces (its figures come from ``grainlab bench --threading``)."""
     import numpy as np
 
-    from dem_core import bench_threads as bt
+    from lab import bench_threads as bt
 
     rng = np.random.default_rng(1)
     n = 2000

@@ -1,6 +1,6 @@
 """Particle-level verification (Chung & Ooi 2011, Tests 1-4) and conservation/ledger checks.
 
-Every case runs through ``dem_core.verification`` (the same functions ``grainlab verify``
+Every case runs through ``lab.verification`` (the same functions ``grainlab verify``
 prints), at the suite's Courant number. Compiled contact models used here (one compilation
 each per process): undamped frictionless (Tests 1-2, e = 1, energy gas); damped with Mindlin
 wall friction (Tests 3-4, sliding); Mindlin between particles with damping and rolling
@@ -13,7 +13,7 @@ from functools import lru_cache
 import pytest
 
 import tolerances as tol
-from dem_core import verification as V
+from lab import verification as V
 from dem_core.materials import effective_modulus, hertz_impact, sphere_mass
 from dem_core.scenes import impacts
 

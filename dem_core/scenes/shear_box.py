@@ -212,6 +212,15 @@ class ShearBox:
                               max_courant=sim_t.get("max_courant"),
                               min_steps_per_contact=pr["preparation_min_steps_per_contact"],
                               domain=(lo, hi))
+        if self.time_step_rule == "paper" and sim_t.get("courant", 0.2) != "auto":
+            # the paper rule's limit needs the spheres: checked here, before the solver compiles
+            from ..integrate import check_courant, paper_times, rayleigh_times
+            from ..materials import effective_modulus
+
+            pm = next(m for m in mats if m.name == self.particle_material)
+            t_paper = float(np.min(paper_times(radius, pm.density, effective_modulus(pm, pm))))
+            t_rayleigh = float(np.min(rayleigh_times(radius, pm.density, pm.shear_modulus, pm.poisson_ratio)))
+            check_courant(sim_t.get("courant", 0.2), t_paper / t_rayleigh, "paper")
         self.sim = Simulation(position=pos, tangential=self.prep_tangential, **self._sim_args)
         from ..contact.params import resolve
 

@@ -91,9 +91,9 @@ def layer_worker(layer: str, state_path: str, sizes, repeats: int, seconds: floa
     """Run in a process whose ``NUMBA_THREADING_LAYER`` is ``layer``: the figures of one layer."""
     import numba
 
-    from . import bench
-    from ._config import threading_layer
-    from .threads import choose_threads
+    from lab import bench
+    from dem_core._config import threading_layer
+    from dem_core.threads import choose_threads
 
     full = bench.load_state(state_path)
     region = region_cost(2)
@@ -153,8 +153,8 @@ def run_threading_bench(state_path: str, sizes=SIZES, repeats: int = 5, seconds:
     import platform
     import tempfile
 
-    from .bench import git_state, machine_info
-    from .threads import MIN_PARTICLES_PER_THREAD, available_cores
+    from lab.bench import git_state, machine_info
+    from dem_core.threads import MIN_PARTICLES_PER_THREAD, available_cores
 
     out = {"kind": "grainlab threading benchmark", "state": os.path.basename(state_path),
            "sizes": list(sizes), "repeats": repeats, "seconds_per_timing": seconds,
@@ -170,7 +170,7 @@ def run_threading_bench(state_path: str, sizes=SIZES, repeats: int = 5, seconds:
             env.pop("NUMBA_THREADING_LAYER_PRIORITY", None)
             log(f"threading layer {layer}: {len(sizes)} sizes x 1 and 2 threads x {repeats} repeats ...")
             t0 = time.perf_counter()
-            proc = subprocess.Popen([sys.executable, "-m", "dem_core.bench_threads", job], env=env,
+            proc = subprocess.Popen([sys.executable, "-m", "lab.bench_threads", job], env=env,
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             res = None
             deadline = time.monotonic() + timeout

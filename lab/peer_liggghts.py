@@ -1,6 +1,6 @@
 """``grainlab bench --peer liggghts``: the same benchmark state on LIGGGHTS, in the same run.
 
-``write_deck`` turns a benchmark state (``dem_core.bench.load_state``) into a LIGGGHTS 3.x input
+``write_deck`` turns a benchmark state (``lab.bench.load_state``) into a LIGGGHTS 3.x input
 deck with the benchmark's law, and ``run_peer`` times both engines alternately: per round,
 LIGGGHTS serial, grainlab on 1 thread (ledger on, then off), LIGGGHTS on 2 MPI ranks, grainlab
 on 2 threads (ledger on, then off), every run from the same state for the same number of steps.
@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from .ledger import E_KT
+from dem_core.ledger import E_KT
 
 #: how to get the peer
 INSTALL_HINT = ("LIGGGHTS is not on PATH: on Debian or Ubuntu, `apt-get install liggghts openmpi-bin` "
@@ -73,8 +73,8 @@ def liggghts_restitution(damping_factor: float) -> float:
 
 def write_deck(state: dict, folder: str, steps: int, thermo_every: int) -> str:
     """Write ``data.bench`` and ``in.bench`` for ``state`` into ``folder``; the input's path."""
-    from . import bench
-    from .contact.damping import damping_from_restitution
+    from lab import bench
+    from dem_core.contact.damping import damping_from_restitution
 
     os.makedirs(folder, exist_ok=True)
     pos, rad = state["position"], state["radius"]
@@ -107,7 +107,7 @@ def write_deck(state: dict, folder: str, steps: int, thermo_every: int) -> str:
     lines = [
         f"# grainlab benchmark state {state['name']}: {n} spheres, {steps} steps (written by grainlab bench --peer liggghts)",
         f"# E = 2 G (1 + nu) = {young:.6g} Pa; grainlab Dn = {dn:.10g} for e = {bench.RESTITUTION}: the LIGGGHTS",
-        f"# restitution {e_l:.10g} gives the same dashpot (dem_core/peer_liggghts.py)",
+        f"# restitution {e_l:.10g} gives the same dashpot (lab/peer_liggghts.py)",
         "atom_style granular", "atom_modify map array", "boundary f f f", "newton off",
         "communicate single vel yes", "units si", "hard_particles yes", "processors * * 1",
         "read_data data.bench",
@@ -187,7 +187,7 @@ def run_grainlab(state: dict, threads: int, ledger: str, steps: int, thermo_ever
     """One grainlab run of ``steps`` steps from ``state``: loop time and the same thermo rows."""
     import numba
 
-    from . import bench
+    from lab import bench
 
     sim = bench.build_simulation(state, threads=threads, ledger=ledger)
     numba.set_num_threads(sim.threads)
@@ -234,7 +234,7 @@ def compare_physics(peer: dict, ours: dict) -> dict:
 def run_peer(state: dict, folder: str, steps: int = 20000, rounds: int = 2, threads=(1, 2),
              ledger=("on", "off"), thermo_every: int | None = None, log=print) -> dict:
     """Both engines alternately, ``rounds`` times; speeds, ratios and the physics check."""
-    from .bench import git_state, machine_info
+    from lab.bench import git_state, machine_info
 
     thermo_every = thermo_every or max(1, steps // 10)
     exe = liggghts_binary()
@@ -313,7 +313,7 @@ def render_markdown(out: dict, command: str) -> str:
     if not lig.get("found"):
         lines += [f"**LIGGGHTS was not run**: {lig.get('hint', INSTALL_HINT)}.", ""]
     else:
-        lines += [f"Peer: {lig['version']} (`{lig['binary']}`), the deck in `dem_core/peer_liggghts.py`'s "
+        lines += [f"Peer: {lig['version']} (`{lig['binary']}`), the deck in `lab/peer_liggghts.py`'s "
                   "terms: the same spheres, walls, Hertz-Mindlin law, dashpot, friction, dt and skin.", ""]
     lines += ["Per round the order is: LIGGGHTS serial, grainlab 1 thread (ledger on, off), LIGGGHTS 2 MPI "
               "ranks, grainlab 2 threads (ledger on, off). Speed: million particle-steps per second of the "

@@ -30,14 +30,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact.params import Interaction
-from .ledger import D_F, D_R, E_KR, E_KT, E_N, E_P
-from .impact_reference import convergence as ledger_convergence
-from .impact_reference import ORDER_MIN, oblique_reference, print_convergence
-from .watchdog import MIN_STEPS_PER_CONTACT
-from .materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
+from dem_core.contact.params import Interaction
+from dem_core.ledger import D_F, D_R, E_KR, E_KT, E_N, E_P
+from lab.impact_reference import convergence as ledger_convergence
+from lab.impact_reference import ORDER_MIN, oblique_reference, print_convergence
+from dem_core.watchdog import MIN_STEPS_PER_CONTACT
+from dem_core.materials import (HertzImpact, Material, effective_modulus, effective_shear_modulus,
                         hertz_impact, sphere_mass)
-from .scenes import impacts as scenes
+from dem_core.scenes import impacts as scenes
 
 DEFAULT_COURANT = 0.05
 ENERGY_COURANTS = (0.2, 0.1)     # the energy case measures the integrator at production steps
@@ -362,8 +362,8 @@ def momentum_conservation(courant=None, n=125, steps=4000, seed=5) -> MomentumRe
     Every contact applies equal and opposite forces, so sum m v is conserved up to round-off;
     measured: |delta (sum m v)| / sum m |v| (the scale of the momentum that is cancelled).
     """
-    from .scenes.generate import lattice_pack
-    from .solver import Simulation
+    from dem_core.scenes.generate import lattice_pack
+    from dem_core.solver import Simulation
 
     C = MOMENTUM_COURANT if courant is None else float(courant)
     rng = np.random.default_rng(seed)
@@ -409,9 +409,9 @@ ENERGY_MATERIAL = Material("soft_glass", 2500.0, 5.0e7, 0.25)
 
 
 def _energy_gas(courant, n, seed, speed=0.5, box=0.016):
-    from .scenes.generate import lattice_pack
-    from .solver import Simulation
-    from .walls import box_walls
+    from dem_core.scenes.generate import lattice_pack
+    from dem_core.solver import Simulation
+    from dem_core.walls import box_walls
 
     rng = np.random.default_rng(seed)
     pos, r = lattice_pack(n, rng.uniform(1.0e-3, 1.2e-3, n), [0, 0, 0], [box, box, box], seed=seed)
@@ -645,7 +645,7 @@ def run_verification(courant=None, quick=False, out=sys.stdout) -> bool:
     """
     import warnings
 
-    from .errors import GrainlabWarning
+    from dem_core.errors import GrainlabWarning
 
     with warnings.catch_warnings():
         # the cases run at chosen steps per contact on purpose; the table says how many
@@ -731,16 +731,16 @@ def closure_convergence(scene="pour", courants=(0.1, 0.05, 0.025), overrides=(),
     """
     import os
 
-    from .scene import Scene
+    from dem_core.scene import Scene
 
-    from .errors import UsageError
+    from dem_core.errors import UsageError
 
     if any(o.split("=", 1)[0].strip() == "simulation.courant" for o in overrides):
         raise UsageError("--set simulation.courant: the closure study sets the Courant number itself "
                          f"({', '.join(f'{c:g}' for c in courants)})")
-    path = scene
-    if not os.path.exists(path):
-        path = os.path.join(os.path.dirname(__file__), "scenes", f"{scene}.toml")
+    from dem_core.scenes import scene_path
+
+    path = scene_path(scene)
     rows = []
     for C in courants:
         sc = Scene.from_toml(path, overrides=list(overrides) + [f"simulation.courant={C}"])

@@ -6,7 +6,7 @@ of one run from a finer one levels off at the sample's natural fluctuation and s
 about the time step once it gets there. The error measure therefore compares ensembles: every
 seed of ``sample.seed`` prepares and consolidates its own sample, and every case shears one
 of them (``grainlab run --from``) with one tangential model at one Courant number, as the cases
-of a Dask sweep (``dem_core.sweep``). For each model and C, on a common shear-strain grid:
+of a Dask sweep (``lab.sweep``). For each model and C, on a common shear-strain grid:
 
 - the ensemble mean of tau(gamma) and eps_v(gamma) over the seeds, and of the peak stress ratio;
 - the spread: the standard deviation over the seeds at the finest C (pointwise, then its RMS
@@ -36,7 +36,7 @@ GRID = 200          # shear-strain points of the common grid
 
 
 def _shear_curves(path):
-    from .output import attr_list, open_run
+    from dem_core.output import attr_list, open_run
 
     ds = open_run(path)
     names = attr_list(ds, "phase_names")
@@ -211,7 +211,7 @@ def markdown(rows, rec, command, meta):
     lines = ["# Speed against error", "", "Regenerate with:", "", "```", command, "```", "", meta, "",
              "Every case shears its own prepared sample (one per seed); the deviations compare the "
              "ensemble mean at each C with the ensemble mean at the finest C, the spreads are the standard "
-             "deviation of the samples at the finest C (method: `dem_core/speed_error.py`). C is the "
+             "deviation of the samples at the finest C (method: `lab/speed_error.py`). C is the "
              "Courant number of the Rayleigh time; C_paper the same time step in the paper's Formula 4.", "",
              "| model | C | C_paper | seeds | shear wall time [s] (median) | steps | closure / W_b (worst) | "
              "max overlap | tau dev. / spread | eps_v dev. / spread | peak tau/sigma_n (mean) | peak dev. / spread | "
@@ -244,7 +244,7 @@ def run(outdir=OUTDIR, scene="demo", courants=COURANTS, models=MODELS, seeds=SEE
     rows (one per model and C)."""
     import sys
 
-    from .sweep import plan_sweep, run_sweep
+    from lab.sweep import plan_sweep, run_sweep
 
     out = out or sys.stdout
     if len(seeds) < 2:

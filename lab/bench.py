@@ -24,7 +24,7 @@ Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
   the benchmark's law (nearly equal contact density; ``settle_state``), 1 thread.
 
 Fair ratios on a noisy, shared machine: the ledger modes of one thread count live in one worker
-process (``python -m dem_core.bench worker ...``) and are advanced in lockstep (the same number
+process (``python -m lab.bench worker ...``) and are advanced in lockstep (the same number
 of steps, in a rotating order), so that ledger on/off ratios compare the same physical state
 measured in the same epoch of machine load; rounds during which other processes kept the CPUs
 busy are discarded and rerun after waiting for a quiet machine (``Protocol.max_other_load``).
@@ -132,8 +132,8 @@ def reference_dir() -> str | None:
 
 def load_state(path: str) -> dict:
     """A state file (see ``scene.read_state_csv``) with its box ``0<x,y<L`` and lid ``0<z<H``."""
-    from .errors import SceneError
-    from .scene import header_value, read_state_csv
+    from dem_core.errors import SceneError
+    from dem_core.scene import header_value, read_state_csv
 
     pos, rad, vel, spin = read_state_csv(path)
     lid = header_value(path, r"0<z<([0-9.eE+-]+)")
@@ -143,7 +143,7 @@ def load_state(path: str) -> dict:
     if side is None:
         side = 0.060
     n = pos.shape[0]
-    from .output import portable_path
+    from dem_core.output import portable_path
 
     source = portable_path(path)
     ref = reference_dir()
@@ -264,7 +264,7 @@ def settle_state(state: dict, steps: int) -> dict:
 
 def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
     """The benchmark's ``Simulation`` of a state (see the module docstring for the parameters)."""
-    from . import Interaction, Material, Simulation, box_walls
+    from dem_core import Interaction, Material, Simulation, box_walls
 
     led, per_particle = LEDGER_MODES[ledger]
     sphere = Material.from_shear_modulus("chrome_steel", DENSITY, SHEAR_MODULUS, POISSON)
@@ -316,7 +316,7 @@ def _time_passes(sim, n_reps: int) -> dict:
     is snapshotted first and restored afterwards, so the simulation continues exactly where it
     was (the repetitions are not physical steps: no Verlet test, no wall loads).
     """
-    from .integrate import integrators, reduce_chunks
+    from dem_core.integrate import integrators, reduce_chunks
 
     opening_kick_drift, closing_kick = integrators(sim.spec.parallel)
 
@@ -352,7 +352,7 @@ def _time_passes(sim, n_reps: int) -> dict:
 
 def _dispatch_overhead(reps: int = 2000) -> float:
     """Python-to-Numba call cost of a pass with no work (an empty chunk list) [s]."""
-    from .integrate import opening_kick_drift
+    from dem_core.integrate import opening_kick_drift
 
     z3 = np.zeros((1, 3))
     z1 = np.zeros(1)
@@ -687,7 +687,7 @@ def solver_bytes(sim) -> dict:
 
 def measure_output(sim, sample_repeats: int = 64) -> dict:
     """Time ``RunWriter``: creation, sample() (amortised with its flush) and frame() [s]."""
-    from .output import RunWriter
+    from dem_core.output import RunWriter
 
     _set_threads(sim)
     with tempfile.TemporaryDirectory(prefix="grainlab-bench-") as d:
@@ -719,7 +719,7 @@ def measure_output(sim, sample_repeats: int = 64) -> dict:
 # ---------------------------------------------------------------------------- compile probe
 # the probe process starts with this snippet, so the import of dem_core (and numba) is timed
 _PROBE_SNIPPET = ("import sys, time; t0 = time.perf_counter(); import dem_core.solver; "
-                  "t = time.perf_counter() - t0; from dem_core.bench import _probe_main; "
+                  "t = time.perf_counter() - t0; from lab.bench import _probe_main; "
                   "sys.exit(_probe_main(sys.argv[1], sys.argv[2], t))")
 
 
@@ -869,7 +869,7 @@ def _run_worker(job: dict, env_extra: dict, log) -> tuple:
         ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         cmd = ([sys.executable, "-c", _PROBE_SNIPPET, jp, op] if job["kind"] == "probe"
-               else [sys.executable, "-m", "dem_core.bench", "worker", jp, op])
+               else [sys.executable, "-m", "lab.bench", "worker", jp, op])
         proc = subprocess.run(cmd, env=env,
                               cwd=repo_root(), stdout=sys.stderr, stderr=sys.stderr)
         wall = time.perf_counter() - t0
@@ -1196,7 +1196,9 @@ def render_markdown(out: dict) -> str:
         "# grainlab throughput benchmark",
         "",
         f"Regenerate with: `{out['command']}` (from the repository root; it rewrites "
-        "`reports/bench/bench.json` and this file).",
+        "`reports/bench/bench.json` and this file). How the solver reached these figures, what was "
+        "tried and not kept, where a step's time goes: [`notes.md`](notes.md) (written by hand, kept "
+        "across regenerations).",
         "",
         f"Generated {out['generated']} at git `{out['git']['revision']}`"
         + (f" with uncommitted changes under dem_core/ ({', '.join(out['git']['solver_files_modified'])})"
@@ -1499,7 +1501,7 @@ def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) == 3 and argv[0] == "worker":
         return _worker_main(argv[1], argv[2])
-    print("usage: python -m dem_core.bench worker JOB.json OUT.json (use `grainlab bench`)",
+    print("usage: python -m lab.bench worker JOB.json OUT.json (use `grainlab bench`)",
           file=sys.stderr)
     return 2
 

@@ -55,8 +55,9 @@ import traceback
 import uuid
 from dataclasses import dataclass, field
 
-from .errors import SceneError
-from .output import portable_path
+from dem_core.errors import SceneError
+from dem_core.output import portable_path
+from dem_core.scenes import scene_path
 
 MANIFEST = "sweep.json"
 FORMAT = "grainlab-sweep/1"
@@ -115,18 +116,6 @@ def preset(name: str, reduced: bool = False) -> dict:
     return {"scene": p["scene"], "vary": [(k, list(v)) for k, v in p["vary"]], "zip": p["zip"],
             "overrides": list(p["overrides"]) + (list(p["reduced"]) if reduced else []),
             "description": p["description"], "preset": name, "reduced": bool(reduced)}
-
-
-def scene_path(name: str) -> str:
-    """A scene file, or the file of a scene preset shipped in ``dem_core/scenes``."""
-    if os.path.isfile(name):           # a folder of that name (``demo/``) is not a scene
-        return os.path.abspath(name)
-    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenes")
-    cand = os.path.join(here, name if name.endswith(".toml") else name + ".toml")
-    if os.path.exists(cand):
-        return cand
-    known = sorted(f[:-5] for f in os.listdir(here) if f.endswith(".toml"))
-    raise SceneError(f"no scene file or preset named {name!r}; presets: {known}")
 
 
 # --------------------------------------------------------------------------------- parsing
@@ -310,8 +299,8 @@ def plan_sweep(scene, vary, *, zip=False, overrides=(), force_prepare=False, pre
     """
     import builtins
 
-    from .scene import Scene
-    from .scenes.shear_box import preparation_key
+    from dem_core.scene import Scene
+    from dem_core.scenes.shear_box import preparation_key
 
     path = scene_path(scene)
     pairs = [parse_vary(v) for v in vary]
@@ -330,7 +319,7 @@ def plan_sweep(scene, vary, *, zip=False, overrides=(), force_prepare=False, pre
         combos = list(itertools.product(*lists))
     dims = dimension_names(keys)
     base = [o for o in overrides if o.split("=", 1)[0].strip() not in keys]
-    from .scene import apply_overrides
+    from dem_core.scene import apply_overrides
 
     with open(path, "rb") as fh:
         kind = apply_overrides(tomllib_loads(fh.read().decode()), base).get("scene", {}).get("kind", "generic")
@@ -375,7 +364,7 @@ def plan_sweep(scene, vary, *, zip=False, overrides=(), force_prepare=False, pre
 # --------------------------------------------------------------------------------- datasets
 def _stored_scene(text: str):
     """The scene data of a dataset's ``scene_toml`` attribute (base text + ``# --set`` lines)."""
-    from .scene import Scene
+    from dem_core.scene import Scene
 
     marker = "\n# --set overrides\n"
     ov = []
@@ -485,8 +474,8 @@ def run_case(spec: dict) -> dict:
 
     result = {"name": spec["name"], "started": started, "process": host, "worker": _worker_address()}
     try:
-        from .scene import Scene
-        from .scenes.shear_box import run_shear_test
+        from dem_core.scene import Scene
+        from dem_core.scenes.shear_box import run_shear_test
 
         log(f"case {spec['name']}: {spec['scene']} --set {' '.join(spec['overrides'])}"
             + (f" --from {spec['from_checkpoint']}" if spec.get("from_checkpoint") else ""))
@@ -520,8 +509,8 @@ def warm_up(spec: dict) -> dict:
     os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
     t0 = _time.perf_counter()
     try:
-        from .scene import Scene
-        from .scenes.shear_box import ShearBox
+        from dem_core.scene import Scene
+        from dem_core.scenes.shear_box import ShearBox
 
         scene = Scene.from_toml(spec["scene"], overrides=spec["overrides"])
         box = ShearBox(scene, threads=threads, log=lambda *a: None)

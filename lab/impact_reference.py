@@ -37,10 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact.damping import damping_from_restitution
-from .ledger import CONTACT_LEDGER, D_F, D_N, D_T, X_T
-from .materials import effective_modulus, effective_shear_modulus, hertz_impact, hertz_stiffness, sphere_mass
-from .scenes import impacts as scenes
+from dem_core.contact.damping import damping_from_restitution
+from dem_core.ledger import CONTACT_LEDGER, D_F, D_N, D_T, X_T
+from dem_core.materials import effective_modulus, effective_shear_modulus, hertz_impact, hertz_stiffness, sphere_mass
+from dem_core.scenes import impacts as scenes
 
 # the quantities compared: rebound (ratios) and ledger terms (over the impact energy)
 REBOUND = ("normal_restitution", "tangential_restitution", "spin")
