@@ -73,7 +73,7 @@ def test_ten_to_one_size_ratio_mixture_settles():
 # ------------------------------------------------------------------ C = 1 under 1 MPa
 def test_courant_one_under_one_megapascal(tmp_path):
     from dem_core.scenes.shear_box import run_shear_test
-    from test_shear_box import DEMO, SMALL
+    from small_runs import DEMO, SMALL
 
     path = str(tmp_path / "hard.nc")
     over = SMALL + ["sample.count=250", "shear_box.length=0.013", "shear_box.width=0.013",

@@ -1,5 +1,4 @@
 """energy/: ledger terms, closure, per-particle maps (reads datasets only)."""
-import os
 import subprocess
 import sys
 
@@ -9,21 +8,10 @@ import pytest
 import energy
 from synthetic_runs import R as RADIUS
 from synthetic_runs import Z_BAND, energy_dataset, residual_of, shear_dataset
+from paths import REPO
+from small_runs import short_pour
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def short_pour(tmp_path_factory):
-    """One real (non-shear) run per test session, shared by test_energy and test_postprocess."""
-    path = tmp_path_factory.getbasetemp() / "analysis_pour.nc"
-    if not path.exists():
-        from dem_core import Scene, run
-
-        scene = Scene.from_toml(os.path.join(ROOT, "dem_core", "scenes", "pour.toml"),
-                                overrides=["simulation.duration=0.03", "particles.generate.count=300",
-                                           "output.frames=5", "output.samples=200"])
-        run(scene, str(path), progress=False, log=lambda *a: None)
-    return path
+ROOT = str(REPO)
 
 
 @pytest.fixture(scope="module")

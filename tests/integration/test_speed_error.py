@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from test_sweep import TINY  # the sweep tests' tiny shear scene
+from small_runs import TINY  # the sweep tests' tiny shear scene
 
 
 def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):

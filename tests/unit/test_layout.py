@@ -4,7 +4,9 @@ wing (``lab``) nor from the analysis packages; no import circle among the projec
 import ast
 import pathlib
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+from paths import REPO
+
+ROOT = REPO
 PACKAGES = ("dem_core", "energy", "postprocess", "grainlab", "lab")
 
 

@@ -13,6 +13,7 @@ import netCDF4
 import pytest
 
 from grainlab.cli import main
+from paths import SCENES
 
 OK_SCENE = """
 [simulation]
@@ -40,7 +41,7 @@ upper = [0.01, 0.01, 0.01]
 material = "rigid"
 """
 
-SHEAR = os.path.join(os.path.dirname(__file__), "..", "dem_core", "scenes", "demo.toml")
+SHEAR = str(SCENES / "demo.toml")
 
 
 @pytest.fixture(scope="module")

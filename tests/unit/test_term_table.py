@@ -10,8 +10,9 @@ import numpy as np
 from dem_core import ledger
 from dem_core.contact import model as kernel
 from dem_core import integrate
+from paths import REPO
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = REPO
 PACKAGES = ("dem_core", "energy", "postprocess", "grainlab", "lab")
 PREFIXES = ("", "energy_", "wall_", "particle_")
 

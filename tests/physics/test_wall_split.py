@@ -17,6 +17,7 @@ from dem_core.ledger import WALL_DISSIPATION
 from dem_core.materials import effective_modulus
 from dem_core.scenes.impacts import RIGID_WALL, material
 from tolerances import ROUND_OFF
+from paths import SCENES
 
 RADIUS = 1e-3
 V0 = 0.05
@@ -131,4 +132,4 @@ def test_the_split_reaches_the_dataset_the_balance_and_a_restart(tmp_path):
 def _pour_toml():
     import os
 
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "dem_core", "scenes", "pour.toml")
+    return str(SCENES / "pour.toml")

@@ -9,15 +9,7 @@ from dem_core import Scene
 from dem_core.output import attr_list
 from dem_core.scenes.sample import mass_grading, sample_diameters
 from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, run_shear_test
-
-DEMO = os.path.join(os.path.dirname(__file__), "..", "dem_core", "scenes", "demo.toml")
-# 400 spheres, 7.5 diameters across: about the smallest box that shears quasi-statically (in a
-# 250-sphere box single rearrangements unbalance the two halves by several % of the peak force)
-SMALL = ["sample.count=400", "shear_box.length=0.015", "shear_box.width=0.015",
-         "protocol.target_displacement=0.0006", "protocol.shear_samples=200",
-         "protocol.max_inertial_number=5e-4",
-         "simulation.threads=1", "simulation.courant=0.25", "protocol.frames=3"]
-
+from small_runs import DEMO, SMALL
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):

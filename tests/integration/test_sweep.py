@@ -19,12 +19,11 @@ pytest.importorskip("distributed")
 
 from dem_core.errors import SceneError  # noqa: E402
 from lab.sweep import (case_name, dataset_status, dimension_names, local_cluster,  # noqa: E402
-                            plan_sweep, preset, read_manifest, run_sweep, split_values)
+                       plan_sweep, preset, read_manifest, run_sweep, split_values)
 from grainlab.cli import main  # noqa: E402
+from small_runs import TINY  # noqa: E402
 
-TINY = ["sample.count=150", "shear_box.length=0.011", "shear_box.width=0.011",
-        "protocol.target_displacement=0.0003", "protocol.shear_samples=50", "protocol.frames=2",
-        "simulation.threads=1", "simulation.courant=0.3", "sample.preparation_friction=0.3"]
+
 BASE_VARY = ["interactions.0.friction=0.1,0.3", "simulation.courant=0.3,0.25"]
 NAMES = ["friction-0.1__courant-0.3", "friction-0.1__courant-0.25",
          "friction-0.3__courant-0.3", "friction-0.3__courant-0.25"]

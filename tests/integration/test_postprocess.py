@@ -10,7 +10,7 @@ import postprocess
 from postprocess import plots as P
 from postprocess.vtk import read_vtp
 from synthetic_runs import (DILATANCY, GAMMA_PEAK, SIGMA_N, TAU_PEAK, TAU_RES, U_MAX, shear_dataset)
-from test_energy import short_pour
+from small_runs import short_pour
 
 
 @pytest.fixture(scope="module")
