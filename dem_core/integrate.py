@@ -329,6 +329,22 @@ def paper_times(radius: np.ndarray, density: np.ndarray, e_self: np.ndarray) -> 
     return np.sqrt(mass / kn)
 
 
+def reference_times(radius, materials) -> tuple:
+    """(min Rayleigh time, min sqrt(m/Kn) of Formula 4) [s] of spheres of ``radius`` made of
+    ``materials`` (one ``Material`` per sphere, or one for all): the reference times of the two
+    time-step rules, shared by the solver and the scene checks that run before it is built."""
+    from .materials import effective_modulus
+
+    radius = np.asarray(radius, dtype=np.float64)
+    mats = list(materials) if isinstance(materials, (list, tuple)) else [materials] * radius.size
+    density = np.array([m.density for m in mats])
+    shear = np.array([m.shear_modulus for m in mats])
+    nu = np.array([m.poisson_ratio for m in mats])
+    e_self = np.array([effective_modulus(m, m) for m in mats])
+    return (float(np.min(rayleigh_times(radius, density, shear, nu))),
+            float(np.min(paper_times(radius, density, e_self))))
+
+
 def rayleigh_times(radius: np.ndarray, density: np.ndarray, shear_modulus: np.ndarray,
                    poisson: np.ndarray) -> np.ndarray:
     return math.pi * radius * np.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)

@@ -307,8 +307,7 @@ class Simulation:
                  energy_warning=None, max_initial_overlap=None, check_state=True,
                  time_step_rule="rayleigh"):
         from .contact.params import build_table
-        from .integrate import check_courant, check_time_step_rule, paper_times, rayleigh_times
-        from .materials import effective_modulus
+        from .integrate import check_courant, check_time_step_rule, reference_times
 
         position = np.asarray(position, dtype=np.float64)
         n = position.shape[0] if position.ndim == 2 else -1
@@ -414,11 +413,7 @@ class Simulation:
         self.requested_tangential = tangential
 
         # time step
-        shear = np.array([self.materials[k].shear_modulus for k in mat])
-        nu = np.array([self.materials[k].poisson_ratio for k in mat])
-        self.rayleigh_time = float(np.min(rayleigh_times(radius, density, shear, nu)))
-        e_self = np.array([effective_modulus(self.materials[k], self.materials[k]) for k in mat])
-        self.paper_time = float(np.min(paper_times(radius, density, e_self)))
+        self.rayleigh_time, self.paper_time = reference_times(radius, [self.materials[k] for k in mat])
         self.time_step_rule = check_time_step_rule(time_step_rule)
         self.min_steps_per_contact = _positive("simulation.min_steps_per_contact", min_steps_per_contact,
                                                wd.MIN_STEPS_PER_CONTACT)

@@ -1,5 +1,7 @@
 """Small real runs and scene overrides that several test files share (each file still runs its
 own copy: pytest-xdist keeps a file on one worker, not a session)."""
+import numpy as np
+
 from paths import SCENES
 
 DEMO = str(SCENES / "demo.toml")
@@ -30,3 +32,12 @@ def short_pour(tmp_path_factory):
     return path
 
 
+
+
+def jittered_lattice(rng, radius=1e-3):
+    """27 spheres on a 3 x 3 x 3 cubic lattice of spacing 1.975 R, jittered by up to 0.002 R,
+    radii 0.99 to 1.0 R (overlaps of up to about 2.5 % of R between neighbours): (positions,
+    radii) drawn from ``rng``."""
+    grid = np.array([(a, b, c) for a in range(3) for b in range(3) for c in range(3)], dtype=float)
+    pos = grid * 1.975 * radius + rng.uniform(-0.002, 0.002, grid.shape) * radius
+    return pos, radius * rng.uniform(0.99, 1.0, grid.shape[0])

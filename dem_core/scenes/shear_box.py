@@ -214,12 +214,10 @@ class ShearBox:
                               domain=(lo, hi))
         if self.time_step_rule == "paper" and sim_t.get("courant", 0.2) != "auto":
             # the paper rule's limit needs the spheres: checked here, before the solver compiles
-            from ..integrate import check_courant, paper_times, rayleigh_times
-            from ..materials import effective_modulus
+            from ..integrate import check_courant, reference_times
 
             pm = next(m for m in mats if m.name == self.particle_material)
-            t_paper = float(np.min(paper_times(radius, pm.density, effective_modulus(pm, pm))))
-            t_rayleigh = float(np.min(rayleigh_times(radius, pm.density, pm.shear_modulus, pm.poisson_ratio)))
+            t_rayleigh, t_paper = reference_times(radius, pm)
             check_courant(sim_t.get("courant", 0.2), t_paper / t_rayleigh, "paper")
         self.sim = Simulation(position=pos, tangential=self.prep_tangential, **self._sim_args)
         from ..contact.params import resolve

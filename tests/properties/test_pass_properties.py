@@ -22,6 +22,7 @@ import pytest
 
 from dem_core import Interaction, Simulation, Wall
 from dem_core.scenes.impacts import material
+from small_runs import jittered_lattice
 from tolerances import ROUND_OFF
 
 N = 27
@@ -30,13 +31,10 @@ STEPS = 6
 
 
 def random_state(seed):
-    """A 3 x 3 x 3 cubic lattice of spacing 1.975 R, jittered by up to 0.002 R, radii 0.99 to 1.0 R
-    (overlaps of up to about 2.5 % of the radius between neighbours), with random velocities
+    """The jittered 27-sphere lattice (``small_runs.jittered_lattice``) with random velocities
     (0.05 m/s) and spins (50 rad/s)."""
     rng = np.random.default_rng(seed)
-    grid = np.array([(a, b, c) for a in range(3) for b in range(3) for c in range(3)], dtype=float)
-    pos = grid * 1.975 * RADIUS + rng.uniform(-0.002, 0.002, grid.shape) * RADIUS
-    radius = RADIUS * rng.uniform(0.99, 1.0, N)
+    pos, radius = jittered_lattice(rng, RADIUS)
     return pos, radius, rng.normal(0, 0.05, (N, 3)), rng.normal(0, 50.0, (N, 3))
 
 

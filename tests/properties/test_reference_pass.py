@@ -17,6 +17,7 @@ import pytest
 from dem_core import Interaction, Simulation, Wall
 from dem_core.scenes.impacts import material
 from reference_pass import reference_pass
+from small_runs import jittered_lattice
 from tolerances import ROUND_OFF, STEP_MEANS
 
 N = 27
@@ -25,11 +26,10 @@ PASS_DT = 5e-6          # [s], ~50 Rayleigh steps: tangential steps of ~5 um, fi
 
 
 def lattice(seed):
-    """27 spheres on a jittered 3 x 3 x 3 lattice with overlaps of up to ~2.5 % of R."""
+    """The jittered 27-sphere lattice (overlaps up to ~2.5 % of R) and the generator it came from."""
     rng = np.random.default_rng(seed)
-    grid = np.array([(a, b, c) for a in range(3) for b in range(3) for c in range(3)], dtype=float)
-    pos = grid * 1.975 * RADIUS + rng.uniform(-0.002, 0.002, grid.shape) * RADIUS
-    return pos, RADIUS * rng.uniform(0.99, 1.0, N), rng
+    pos, radius = jittered_lattice(rng, RADIUS)
+    return pos, radius, rng
 
 
 def walls(pos):

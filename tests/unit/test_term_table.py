@@ -78,7 +78,7 @@ def test_the_kernel_columns_come_from_the_table():
                 integrate.K_VMAX2, integrate.K_IMAX}) == integrate.N_KIN
 
 
-def test_energies_and_the_dataset_carry_every_term(tmp_path):
+def test_energies_and_the_dataset_carry_every_term():
     from dem_core import Simulation
     from dem_core.output import SCHEMA
     from dem_core.scenes.impacts import material
