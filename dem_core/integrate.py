@@ -41,7 +41,7 @@ from . import ledger as _ledger
 from ._config import LEAF
 from .contact.rolling import rolling_projection
 
-# the closing kick's per-chunk sums (solver.Work.kin): the kinetic and potential terms where the
+# the closing kick's per-chunk sums (state.Work.kin): the kinetic and potential terms where the
 # term table keeps them, then the step's rolling-friction dissipation, the largest v^2 and its
 # particle; the per-particle rolling column of the energy maps
 K_EKT, K_EKR, K_EPOT = (_ledger.BY_NAME[t].source[1] for t in (_ledger.E_KT, _ledger.E_KR, _ledger.E_P))
@@ -50,6 +50,8 @@ N_KIN = 6
 PP_ROLL = _ledger.PARTICLE_DISSIPATION.index(_ledger.D_R)
 
 COURANT_LIMIT = 1.0
+# the Courant number of a scene that gives none (simulation.courant), in the scene's rule
+DEFAULT_COURANT = 0.2
 _PAR = dict(LEAF, parallel=True)
 
 

@@ -29,7 +29,7 @@ class Term(NamedTuple):
     symbol : the symbol of docs/model.md section 7 (its upper-case form is this module's
         constant for the name: ``ledger.D_F == "dissipated_sliding_friction"``)
     unit : always J
-    source : where the solver keeps it, (array of ``solver.Work`` or ``WallState``, column):
+    source : where the solver keeps it, (array of ``state.Work`` or ``WallState``, column):
         ``kin`` the kinetic/potential sums of the closing kick, ``state`` the contact pass's
         sample sums, ``ledger`` its cumulative contact increments (these are also booked per
         wall and per particle), ``glob`` the rolling-friction sum, ``wall_work`` the walls' work
@@ -82,7 +82,7 @@ KIND = {t.name: t.kind for t in TABLE}
 SYMBOL = {t.name: t.symbol for t in TABLE}
 LONG_NAME = {t.name: t.long_name for t in TABLE}
 
-# the contact pass's cumulative columns (solver.Work.ledger), in column order; each is booked
+# the contact pass's cumulative columns (state.Work.ledger), in column order; each is booked
 # per wall too (WallState.dissipation, the kernel's per-wall columns in this order), so that it
 # splits into sphere-sphere and sphere-wall parts; rolling friction is applied per particle,
 # not per contact, and has no wall part
@@ -106,19 +106,25 @@ def variable(name: str, prefix: str = "energy") -> str:
     return f"{prefix}_{name}"
 
 
-def energy_scale(values: dict, initial: dict) -> float:
+def energy_scale(values: dict, initial: dict):
     """The energy a run has exchanged so far [J], the measure of its closure residual: the
     largest of |W_b|, the dissipation D, the initial kinetic and elastic energy and |dE_p|,
     and never below the round-off of the state's energies (``round_off``), so that a run at rest
-    never reports a relative residual of 1e+279."""
-    return max(abs(values[W_B] - initial[W_B]),
-               sum(values[k] - initial[k] for k in DISSIPATION),
-               sum(abs(initial[k]) for k in STATE if k != E_P),
-               abs(values[E_P] - initial[E_P]),
-               round_off(values))
+    never reports a relative residual of 1e+279. The one scale of every closure grainlab
+    reports (the solver's, the shear summary's, ``energy.balance``): ``values`` may hold numbers
+    or arrays of samples, which give the scale of each sample."""
+    import numpy as np
+
+    parts = np.broadcast_arrays(np.abs(values[W_B] - initial[W_B]),
+                                sum(values[k] - initial[k] for k in DISSIPATION),
+                                sum(abs(initial[k]) for k in STATE if k != E_P),
+                                np.abs(values[E_P] - initial[E_P]),
+                                round_off(values))
+    scale = np.maximum.reduce(parts)
+    return float(scale) if scale.ndim == 0 else scale
 
 
-def round_off(values: dict) -> float:
+def round_off(values: dict):
     """The energy round-off of a state [J]: 1e-12 of the magnitudes its terms hold (the
     potential energy is absolute, so its rounding scales with m g h, not with its change)."""
     return 1e-12 * sum(abs(values[k]) for k in STATE + DISSIPATION + WORK) + 1e-300

@@ -224,3 +224,75 @@ def transfer_wall_history(order, old_wpair_i, old_wpair_w, old_hist, old_touch, 
             for c in range(ncol):
                 new_hist[p, c] = 0.0
     return carried
+
+
+def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
+    """A rebuild of both Verlet lists at the current positions: the particles renumbered in cell
+    order (their per-particle dissipation with them), the sphere-sphere list (CSR, j > i) and the
+    sphere-wall list, each contact's history and touch flag carried over by key, the thread chunks
+    balanced by work, and the reference positions reset. Returns the new (``Pairs``, ``WallPairs``)."""
+    from .contact.columns import N_REC
+    from .state import Pairs, WallPairs
+
+    n = P.position.shape[0]
+    if K.dissipation.shape[0] > 1:
+        K.dissipation[0] += K.dissipation[1:].sum(axis=0)
+        K.dissipation[1:] = 0.0
+    cell = 2.0 * float(P.radius.max()) + skin
+    lo, size, dims = grid_for(P.position, cell, max(8 * n, 64))
+    order, cell_start = cell_order(P.position, lo, size, dims)
+    for arr in (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
+                P.roll_torque, P.roll_strength, P.radius, P.mass, P.inv_mass, P.inertia,
+                P.inv_inertia, P.material, P.pid):
+        arr[...] = arr[order]
+    K.dissipation[0] = K.dissipation[0][order]
+    row_count = np.empty(n, np.int64)
+    count_pairs(P.position, P.radius, skin, lo, size, dims, cell_start, row_count)
+    row_start = np.zeros(n + 1, np.int64)
+    np.cumsum(row_count, out=row_start[1:])
+    m = int(row_start[-1])
+    hw = spec.history_width
+    cap = max(m, 1)
+    pair_j = np.empty(cap, np.int32)
+    fill_pairs(P.position, P.radius, skin, lo, size, dims, cell_start, row_start, pair_j)
+    hist = np.zeros((cap, hw))
+    touch = np.zeros(cap, np.uint8)
+    swap = spec.history_swap_sign
+    if hw:
+        transfer_pair_history(order, C.row_start, C.pair_j, C.hist, C.touch, row_start, pair_j, hist,
+                              touch, swap)
+    C = Pairs(row_start=row_start, pair_j=pair_j, hist=hist, touch=touch, rec=np.zeros((cap, N_REC)))
+    args = (P.position, P.radius, skin, W.center, W.axis1, W.axis2, W.normal, W.half)
+    mw = build_wall_pairs(*args, np.zeros(0, np.int32), np.zeros(0, np.int32), True)
+    wcap = max(mw, 1)
+    wi = np.zeros(wcap, np.int32)
+    ww = np.zeros(wcap, np.int32)
+    build_wall_pairs(*args, wi, ww, False)
+    whist = np.zeros((wcap, hw))
+    wtouch = np.zeros(wcap, np.uint8)
+    # always: a wall contact's touch flag decides whether a sphere past the plane is still
+    # in contact (driven through it) or was never in front of it (see contact.model)
+    transfer_wall_history(order, WP.wpair_i, WP.wpair_w, WP.hist, WP.touch, int(WP.count[0]), wi, ww,
+                          whist, wtouch, mw)
+    WP = WallPairs(wpair_i=wi, wpair_w=ww, count=np.array([mw], np.int64), hist=whist,
+                   touch=wtouch, rec=np.zeros((wcap, N_REC)))
+    # balance chunks by work: pairs + wall pairs + 1 per particle
+    cost = row_count.astype(np.float64) + 1.0
+    if mw:
+        cost += np.bincount(wi[:mw], minlength=n)
+    csum = np.cumsum(cost)
+    n_chunks = K.chunk_lo.shape[0]
+    bounds = np.searchsorted(csum, csum[-1] * np.arange(1, n_chunks) / n_chunks)
+    edges = np.concatenate([[0], bounds, [n]]).astype(np.int64)
+    K.chunk_lo[:] = edges[:-1]
+    K.chunk_hi[:] = edges[1:]
+    K.wchunk_lo[:] = np.searchsorted(wi[:mw], K.chunk_lo)
+    K.wchunk_hi[:] = np.searchsorted(wi[:mw], K.chunk_hi)
+    # the particles a chunk's pairs write to: its own and their partners j > i
+    for c in range(n_chunks):
+        a, b = row_start[K.chunk_lo[c]], row_start[K.chunk_hi[c]]
+        top = int(pair_j[a:b].max()) + 1 if b > a else 0
+        K.span_hi[c] = max(int(K.chunk_hi[c]), top)
+    P.ref_position[...] = P.position
+    W.ref_center[...] = W.center
+    return C, WP

@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from .errors import SimulationError
-from .contact.model import D_I, D_J, D_MAX_OVERLAP
+from .contact.columns import D_I, D_J, D_MAX_OVERLAP
 from .materials import hertz_impact
 
 MIN_STEPS_PER_CONTACT = 30.0
@@ -49,7 +49,7 @@ ENERGY_STOP = 0.1          # ... stop (``watchdog.max_energy_growth``)
 # --------------------------------------------------------------------------- contact time
 def contact_time_coefficient(sim) -> float:
     """k [s (m/s)^(1/5)] with the shortest Hertz contact of the scene t_c(v) = k v^(-1/5)."""
-    from .contact.model import P_E
+    from .contact.columns import P_E
 
     P = sim.P
     best = math.inf
@@ -89,7 +89,7 @@ def auto_dt(sim, speed: float) -> float:
 
 def check_time_step(sim, initial: bool = False) -> None:
     """The time-step rule at a sample (or at the start): measure, warn, or adapt dt."""
-    from .contact.model import D_APPROACH
+    from .contact.columns import D_APPROACH
 
     diag = sim.K.diag
     measured = float(diag[:, D_APPROACH].max()) if diag.shape[0] else 0.0
@@ -172,7 +172,7 @@ def energy_suspects(sim) -> str:
     if i >= 0 and K.diag[c, D_MAX_OVERLAP] > 0:
         parts.append(f"largest overlap {K.diag[c, D_MAX_OVERLAP]:.3g} R between {_who(sim, i, j)}")
         ids.append(int(P.pid[i]))
-    from .contact.model import PP_SEPARATION
+    from .contact.columns import PP_SEPARATION
 
     share = K.dissipation[..., PP_SEPARATION].sum(axis=0)
     if sim.spec.particle_energy and share.size and share.min() < 0.0:
@@ -288,7 +288,7 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
     """Why the overlap of the pair (i, j) (j = -1 - w for wall w) ran away: the Hertz overlap
     of an impact at the pair's speed, the steps per contact at that speed, or a load."""
     from .contact.geometry import wall_overlap
-    from .contact.model import D_APPROACH, P_E
+    from .contact.columns import D_APPROACH, P_E
 
     P, W = sim.P, sim.W
     ri = float(P.radius[i])
@@ -338,3 +338,41 @@ def diagnose_overlap(sim, i: int, j: int, ratio: float) -> str:
             "example a sphere pinched between walls, a wall pressing faster than the sample can "
             f"respond, or a step too long for the stiffness of a dense packing under load (C = "
             f"{sim.courant_in_rule:.3g}: try a smaller simulation.courant)")
+
+
+def raise_stop(sim, status) -> None:
+    """Raise the ``SimulationError`` of a watchdog stop of the step loop (``K.out`` holds the
+    status, the step, the particle, its partner and the value), naming step and particles."""
+    from .stepper import STATUS_OVERLAP
+
+    out = sim.K.out
+    step = sim.step
+    i = int(out[2])
+    j = int(out[3])
+    value = float(out[4])
+    pid_i = int(sim.P.pid[i]) if i >= 0 else -1
+    if status == STATUS_OVERLAP:
+        if j >= 0:
+            partner = f"particle {int(sim.P.pid[j])}"
+            ids = [pid_i, int(sim.P.pid[j])]
+        else:
+            partner = f"wall '{sim.walls[-1 - j].name}'"
+            ids = [pid_i]
+        raise SimulationError(
+            f"overlap runaway at step {step} (t = {sim.time:.6g} s): particle {pid_i} and "
+            f"{partner} overlap by {value:.3g} of the smaller radius (limit "
+            f"{sim.limits[0]:.3g});{diagnose_overlap(sim, i, j, value)}",
+            step=step, particles=ids)
+    if value <= sim.max_speed:
+        raise SimulationError(
+            f"velocity runaway at step {step} (t = {sim.time:.6g} s): particle {pid_i} moves at "
+            f"{value:.3g} m/s, {value * sim.dt / float(sim.P.radius.min()):.3g} of the smallest "
+            f"radius per step (at most {STEP_TRAVEL:g}): in one step it could cross a wall or a "
+            f"neighbour unseen, and a contact at this speed lasts "
+            f"{contact_time(sim, value) / sim.dt:.1f} steps; set simulation.courant <= "
+            f"{sim.courant_of(STEP_TRAVEL * float(sim.P.radius.min()) / value):.3g} "
+            "or \"auto\"", step=step, particles=[pid_i])
+    raise SimulationError(
+        f"velocity runaway at step {step} (t = {sim.time:.6g} s): particle {pid_i} moves at "
+        f"{value:.3g} m/s (limit watchdog.max_speed = {sim.max_speed:.3g} m/s)", step=step,
+        particles=[pid_i])

@@ -7,10 +7,10 @@
 from the individual ``energy_<term>`` series (found by ``energy_kind``), compares it with the
 solver's stored ``closure_residual`` (rebased to the same start), and gives a verdict: the
 largest |R(t)| over the run, relative to the largest energy exchanged
-``scale = max_t max(|W(t)|, D(t), |dE_p(t)|)``, must not exceed ``tolerance``. Where nothing
-was exchanged the scale falls back to the initial non-potential state energy, and never lies
-below the round-off of the energies the state holds (1e-12 of them), as the solver's
-``closure_residual_relative`` (``dem_core.ledger.energy_scale``) does.
+``scale = max_t energy_scale(t)``, must not exceed ``tolerance``. The scale is the solver's
+own (``dem_core.ledger.energy_scale``, the one scale of every closure grainlab reports): the
+largest of |W(t)|, D(t), |dE_p(t)| and the initial kinetic and elastic energy, and never below
+the round-off of the energies the state holds (1e-12 of them).
 """
 from __future__ import annotations
 
@@ -128,25 +128,27 @@ def balance(ds, phase=None, tolerance: float = 1e-3) -> Balance:
     diss = np.asarray(tr["dissipation"].values)
     dstate = np.asarray(tr["state_change"].values)
     W, D, dE, R = float(work[-1]), float(diss[-1]), float(dstate[-1]), float(residual[-1])
-    # the energy exchanged, as the solver measures it (dem_core.ledger.energy_scale): work,
-    # dissipation, the potential energy gravity released; never below the round-off of the
-    # energies the state holds (a run at rest has a residual of 1e-17 J, which is no failure)
+    # the energy exchanged, measured as the solver measures it (dem_core.ledger.energy_scale:
+    # work, dissipation, the initial kinetic and elastic energy, the potential energy gravity
+    # released; never below the round-off of the energies the state holds, so that a run at
+    # rest, with a residual of 1e-17 J, is no failure), at its largest over the samples
+    from dem_core.ledger import TERMS, energy_scale
+
+    initial = {t: float(tr[t].attrs["initial_value"]) for t in kinds}
+    values = {t: initial[t] + np.asarray(tr[t].values, dtype=float) for t in kinds}
+    for t in TERMS:              # a term the dataset does not hold is zero throughout
+        initial.setdefault(t, 0.0)
+        values.setdefault(t, np.zeros(n))
+    scale = float(np.max(energy_scale(values, initial)))
     pot = [t for t, k in kinds.items() if k == "state" and t.startswith("potential")]
     d_pot = max((float(np.max(np.abs(np.asarray(tr[t].values, dtype=float)))) for t in pot), default=0.0)
-    held = sum(abs(float(tr[t].attrs["initial_value"])) + float(np.max(np.abs(np.asarray(tr[t].values, dtype=float))))
-               for t, k in kinds.items() if k in ("state", "dissipation", "work"))
-    round_off = 1e-12 * held
-    scale = float(max(np.max(np.abs(work)), np.max(diss), d_pot, 0.0))
+    exchanged = float(max(np.max(np.abs(work)), np.max(diss), d_pot, 0.0))
+    e0 = sum(abs(initial[t]) for t, k in kinds.items() if k == "state" and not t.startswith("potential"))
     notes = []
-    if scale == 0.0:
-        e0 = sum(abs(tr[t].attrs["initial_value"]) for t, k in kinds.items()
-                 if k == "state" and not t.startswith("potential"))
-        scale = float(e0)
+    if exchanged == 0.0:
         notes.append("no work and no dissipation: the residual is measured against the initial "
-                     "non-potential state energy")
-    if scale < round_off:
-        scale = round_off
-        notes.append("no energy was exchanged: the residual is measured against the round-off of the "
+                     "non-potential state energy" if e0 >= scale else
+                     "no energy was exchanged: the residual is measured against the round-off of the "
                      "energies the state holds (1e-12 of them)")
     rmax = float(np.max(np.abs(residual)))
     rel = rmax / scale if scale > 0 else (0.0 if rmax == 0 else float("inf"))

@@ -11,7 +11,7 @@ def run_scene_file(path, output, overrides=(), threads=None, progress=True, from
     ``from_checkpoint``: a shear-box dataset whose prepared sample seeds this run.
     """
     from dem_core import Scene, SceneError, run
-    from dem_core.scenes.shear_box import run_shear_test
+    from dem_core.protocols.shear_run import run_shear_test
 
     scene = Scene.from_toml(path, overrides=overrides)
     if scene.kind == "shear_box":

@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import SceneError
 from ..materials import Material, effective_modulus, effective_shear_modulus
 from .damping import damping_from_restitution
-from .model import N_PARAM, P_DN, P_DT, P_E, P_G, P_MU, P_MUR
+from .columns import N_PARAM, P_DN, P_DT, P_E, P_G, P_MU, P_MUR
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ interior seams replace the former side walls by free faces (no image overlaps an
 seam check in the report counts image pairs closer than 2R).
 
 Nothing here changes the solver; the split calls the solver's own compiled passes with the
-arguments ``solver.build_stepper`` passes them (``_pass_args``, the one place to keep in step
+arguments ``stepper.build_stepper`` passes them (``_pass_args``, the one place to keep in step
 with the loop).
 
 The package, by what each module holds:

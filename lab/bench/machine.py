@@ -54,19 +54,19 @@ def machine_info() -> dict:
 
 
 def solver_fingerprint() -> str:
-    """A hash of the solver's sources (dem_core/**/*.py except this file): the checkout may be
-    edited while a long benchmark runs, and each worker records the code it ran.
-
-    (As before the split of lab/bench.py: it hashes the folder that holds the benchmark, lab/,
-    leaving out the benchmark's own code, now the package lab/bench/.)"""
+    """A hash of the solver's sources (``dem_core/**/*.py``): the checkout may be edited while a
+    long benchmark runs, and each worker records the code it ran. (Since the laboratory wing
+    left ``dem_core`` this walked ``lab/`` instead and missed solver edits; it finds the solver
+    by its package now.)"""
     import hashlib
 
+    import dem_core
+
     h = hashlib.sha256()
-    here = os.path.dirname(os.path.abspath(__file__))
-    root = os.path.dirname(here)
+    root = os.path.dirname(os.path.abspath(dem_core.__file__))
     for d, _dirs, files in sorted(os.walk(root)):
         for f in sorted(files):
-            if f.endswith(".py") and os.path.commonpath([d, here]) != here:
+            if f.endswith(".py"):
                 h.update(os.path.relpath(os.path.join(d, f), root).encode())
                 with open(os.path.join(d, f), "rb") as fh:
                     h.update(fh.read())

@@ -1,6 +1,6 @@
 """The time split of one step: the step loop's compiled passes called one by one on the live
 state with the loop's own arguments (``_pass_args``, the one place to keep in step with
-``solver.build_stepper``), between a snapshot and a restore of the state (``_time_passes``); the
+``stepper.build_stepper``), between a snapshot and a restore of the state (``_time_passes``); the
 Python-to-Numba dispatch cost of one call; and the cost of writing output (``measure_output``)."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from .states import _set_threads
 
 
 def _pass_args(sim):
-    """Arguments of the compiled passes exactly as ``solver.build_stepper``'s loop passes them
+    """Arguments of the compiled passes exactly as ``stepper.build_stepper``'s loop passes them
     on a non-sample, non-record step: (contact pass, opening kick-drift, closing kick)."""
     P, C, WP, W, K = sim.P, sim.C, sim.WP, sim.W, sim.K
     contact = (P, C, WP, W, K, sim.table, sim.dt, False, False)

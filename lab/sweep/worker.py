@@ -52,14 +52,14 @@ def run_case(spec: dict) -> dict:
         text = " ".join(str(a) for a in args)
         now = _time.perf_counter() - t0
         if text.startswith("shearing at") and "shear" not in marks:
-            marks["shear"] = now        # the shear phase starts (see ShearBox.shear)
+            marks["shear"] = now        # the shear phase starts (see ShearTest.shear)
         if fh is not None:
             print(f"[{now:9.1f} s] {text}", file=fh, flush=True)
 
     result = {"name": spec["name"], "started": started, "process": host, "worker": _worker_address()}
     try:
         from dem_core.scene import Scene
-        from dem_core.scenes.shear_box import run_shear_test
+        from dem_core.protocols.shear_run import run_shear_test
 
         log(f"case {spec['name']}: {spec['scene']} --set {' '.join(spec['overrides'])}"
             + (f" --from {spec['from_checkpoint']}" if spec.get("from_checkpoint") else ""))
@@ -86,7 +86,7 @@ def warm_up(spec: dict) -> dict:
 
     Submitted to every worker while the preparing cases run, so that the workers waiting for
     a checkpoint compile their (per-process, memoised) Numba kernels meanwhile instead of on the
-    critical path: it builds the case's ``ShearBox`` and takes a few steps with the preparation
+    critical path: it builds the case's ``ShearTest`` and takes a few steps with the preparation
     model and with the shear model. Never raises; returns {ok, seconds, error}.
     """
     threads = int(spec.get("threads", 1))
@@ -94,14 +94,14 @@ def warm_up(spec: dict) -> dict:
     t0 = _time.perf_counter()
     try:
         from dem_core.scene import Scene
-        from dem_core.scenes.shear_box import ShearBox
+        from dem_core.protocols.shear_test import ShearTest
 
         scene = Scene.from_toml(spec["scene"], overrides=spec["overrides"])
-        box = ShearBox(scene, threads=threads, log=lambda *a: None)
-        for model in dict.fromkeys([box.prep_tangential, box.shear_tangential]):
-            box.switch_model(model)
-            box.sim.advance(2, record=True)
-            box.sim.energies()
+        test = ShearTest.from_scene(scene, threads=threads, log=lambda *a: None)
+        for model in dict.fromkeys([test.box.prep_tangential, test.box.shear_tangential]):
+            test.switch_model(model)
+            test.sim.advance(2, record=True)
+            test.sim.energies()
         return {"ok": True, "seconds": _time.perf_counter() - t0, "error": None}
     except Exception as exc:  # noqa: BLE001 - a failed warm-up costs nothing but its time
         return {"ok": False, "seconds": _time.perf_counter() - t0, "error": f"{type(exc).__name__}: {exc}"}

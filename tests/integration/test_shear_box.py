@@ -1,14 +1,13 @@
 """A reduced shear box end to end: preparation, consolidation, shearing, Formula 5, servo."""
-import os
-
 import numpy as np
 import pytest
 import xarray as xr
 
 from dem_core import Scene
 from dem_core.output import attr_list
+from dem_core.protocols.shear_run import run_shear_test
 from dem_core.scenes.sample import mass_grading, sample_diameters
-from dem_core.scenes.shear_box import FORMULA5_LOWER, FORMULA5_UPPER, run_shear_test
+from dem_core.scenes.shear_names import FORMULA5_LOWER, FORMULA5_UPPER
 from small_runs import DEMO, SMALL
 
 @pytest.fixture(scope="module")

@@ -72,7 +72,7 @@ def test_ten_to_one_size_ratio_mixture_settles():
 
 # ------------------------------------------------------------------ C = 1 under 1 MPa
 def test_courant_one_under_one_megapascal(tmp_path):
-    from dem_core.scenes.shear_box import run_shear_test
+    from dem_core.protocols.shear_run import run_shear_test
     from small_runs import DEMO, SMALL
 
     path = str(tmp_path / "hard.nc")

@@ -274,7 +274,7 @@ def test_a_state_straddling_a_wall_from_behind_is_refused():
 # ------------------------------------------------------------------ 5. friction bounded by Coulomb
 def _check_coulomb_every_step(sim, mu, steps):
     """|F_t| <= mu F_el at every contact of every step (F_el = Kn overlap^1.5, the law's cap)."""
-    from dem_core.contact.model import P_E
+    from dem_core.contact.columns import P_E
 
     worst = 0.0
     for _ in range(steps):

@@ -160,7 +160,7 @@ def test_switch_to_coulomb_books_the_spring_energy_and_keeps_the_closure():
     """Restoring a Mindlin checkpoint into a Coulomb-only simulation (the shear box's model
     switch): the springs' stored work leaves the state as released spring work, so every other
     term and the closure residual are unchanged."""
-    from dem_core.solver import checkpoint, restore
+    from dem_core.checkpoint import checkpoint, restore
 
     old = gas(n=120, mu=0.3, e=0.6, seed=3, gravity=-9.81)
     old.advance(3000)

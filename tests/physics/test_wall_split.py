@@ -80,7 +80,7 @@ def test_spheres_touching_only_each_other_book_nothing_on_walls():
 def test_the_split_reaches_the_dataset_the_balance_and_a_restart(tmp_path):
     import energy
     from dem_core import Scene, run
-    from dem_core.solver import checkpoint, restore
+    from dem_core.checkpoint import checkpoint, restore
 
     scene = Scene.from_toml(_pour_toml(), overrides=["simulation.duration=0.03", "particles.generate.count=300",
                                                      "output.frames=2", "output.samples=40"])

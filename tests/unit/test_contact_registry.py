@@ -12,7 +12,7 @@ import pytest
 
 from dem_core import Interaction, Simulation
 from dem_core.contact import tangential as tg
-from dem_core.contact.model import ContactSpec
+from dem_core.contact.spec import ContactSpec
 from dem_core.scenes.impacts import RIGID_WALL, floor_wall, material
 
 

@@ -8,7 +8,7 @@ import pathlib
 import numpy as np
 
 from dem_core import ledger
-from dem_core.contact import model as kernel
+from dem_core.contact import columns as kernel
 from dem_core import integrate
 from paths import REPO
 
