@@ -72,6 +72,14 @@ def register(subparsers):
                    help="with --peer: steps per run (default 20000)")
     p.add_argument("--peer-rounds", type=int, default=2, metavar="N",
                    help="with --peer: alternating rounds (default 2)")
+    p.add_argument("--against", default=None, metavar="REV",
+                   help="instead of the throughput benchmark: this checkout against git revision REV "
+                        "(a temporary worktree), the benchmark's scene timed in each alternately, round "
+                        "after round, in fresh processes; prints both medians and the ratio, written to "
+                        "reports/bench/against.md and against.json (dense_11700 unless --state; "
+                        "--threads and --ledger take their first value)")
+    p.add_argument("--rounds", type=int, default=5, metavar="N",
+                   help="with --against: alternating rounds (default 5)")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="with --speed-vs-error: cases run at once (default 1, so that wall times compare)")
     p.add_argument("-o", "--out", default=None, metavar="DIR",
@@ -215,6 +223,35 @@ def cmd_peer(args):
     return 0 if out["agree"] in (True, None) else 1
 
 
+def cmd_against(args):
+    import os
+
+    from dem_core.checks import output_folder
+    from lab.bench import lockstep, repo_root
+
+    prog = f"grainlab bench --against {args.against}"
+    if args.rounds < 1:
+        print(f"{prog}: --rounds {args.rounds}: must be >= 1", file=sys.stderr)
+        return 2
+    path = _one_state(args, prog)
+    if path is None:
+        return 2
+    out_dir = output_folder(args.out or os.path.join("reports", "bench"), "the lockstep benchmark")
+    try:
+        res = lockstep.against(args.against, repo_root(), path, rounds=args.rounds,
+                               threads=args.threads[0], ledger=args.ledger[0], warmup=args.warmup,
+                               steps=300 if args.steps == 500 else args.steps,
+                               repeats=3 if args.repeats == 7 else args.repeats)
+    except Exception as exc:  # noqa: BLE001 - a bad revision or a failed tree: say which
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    command = prog + "".join(f" --state {shlex.quote(s)}" for s in args.state) + (
+        f" --rounds {args.rounds}" if args.rounds != 5 else "")
+    res["command"] = command
+    _write_report(out_dir, "against", res, lockstep.render(res) + "\n")
+    return 0
+
+
 def cmd_bench(args):
     from lab.bench import BenchOptions, Protocol, run_benchmark
 
@@ -224,6 +261,8 @@ def cmd_bench(args):
         return cmd_threading(args)
     if args.peer:
         return cmd_peer(args)
+    if args.against:
+        return cmd_against(args)
 
     for mode in args.ledger:
         if mode not in ("on", "off", "on-nopp"):

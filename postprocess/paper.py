@@ -246,4 +246,64 @@ def sweep_claims(friction, values: dict) -> list:
     return out
 
 
-__all__ = ["Claim", "run_claims", "sweep_claims", "to_markdown", "AGREES", "DIFFERS", "NO_NUMBER"]
+#: what "independent of C" is taken to mean for a single sample: the peak and the mean curve of
+#: tau/sigma_n at C = 1.0 and 0.1 within 5 % of the peak
+COURANT_SAME = 0.05
+
+
+def courant_measures(cases) -> dict:
+    """Per tangential model, how its results move between its coarsest and finest Courant
+    number: ``cases`` a list of dicts {model, courant, ratio (tau/sigma_n on a common shear
+    displacement grid), ev (vertical strain on it), peak, residual, ev_final}. Returns {model:
+    {coarse, fine, peak_change (relative), residual_change (relative), curve_change (mean over
+    the grid of |d tau/sigma_n| / fine peak), ev_change (final vertical strain, absolute)}}."""
+    out = {}
+    for model in dict.fromkeys(c["model"] for c in cases):
+        mine = sorted((c for c in cases if c["model"] == model), key=lambda c: c["courant"])
+        if len(mine) < 2:
+            continue
+        fine, coarse = mine[0], mine[-1]
+        d = np.abs(np.asarray(coarse["ratio"], dtype=float) - np.asarray(fine["ratio"], dtype=float))
+        peak = float(fine["peak"])
+        out[model] = {"coarse": coarse["courant"], "fine": fine["courant"],
+                      "peak_change": abs(coarse["peak"] - peak) / peak,
+                      "residual_change": abs(coarse["residual"] - fine["residual"]) / abs(fine["residual"]),
+                      "curve_change": float(np.nanmean(d)) / peak if np.isfinite(d).any() else float("nan"),
+                      "ev_change": abs(coarse["ev_final"] - fine["ev_final"])}
+    return out
+
+
+def courant_claims(cases) -> list:
+    """The paper's claim about its Courant study (section 4.1, Formula 4) checked on a sweep of
+    ``model.tangential`` x ``simulation.courant``: Mindlin-Deresiewicz independent of the number
+    of steps per contact, the Coulomb-only law dependent on it (``courant_measures``)."""
+    m = courant_measures(cases)
+    out = []
+
+    def text(model):
+        x = m[model]
+        return (f"{model}, C = {x['coarse']:g} against {x['fine']:g}: peak tau/sigma_n moves by "
+                f"{x['peak_change']:.1%}, the residual by {x['residual_change']:.1%}, the curve by "
+                f"{x['curve_change']:.1%} of the peak on average, the final eps_v by {x['ev_change']:.4f}")
+
+    if "mindlin" in m:
+        x = m["mindlin"]
+        same = x["peak_change"] <= COURANT_SAME and x["curve_change"] <= COURANT_SAME
+        out.append(Claim("section 4.1", "the results of the Mindlin-Deresiewicz model are independent of the "
+                         "number of iterations during a contact (C = 1.0 and 0.1)", text("mindlin"),
+                         AGREES if same else DIFFERS,
+                         f"independent: the peak and the mean curve within {COURANT_SAME:.0%} of the peak; one "
+                         "sample each, so this includes the divergence of runs that differ only in dt"))
+    coulomb = next((k for k in ("coulomb_paper", "coulomb") if k in m), None)
+    if coulomb is not None:
+        x = m[coulomb]
+        floor = m["mindlin"]["curve_change"] if "mindlin" in m else 0.0
+        dep = x["curve_change"] > max(2.0 * floor, COURANT_SAME) or x["peak_change"] > COURANT_SAME
+        out.append(Claim("section 4.1", "the Coulomb-only law depends on the number of iterations during a contact",
+                         text(coulomb), AGREES if dep else DIFFERS,
+                         f"dependent: the peak moves by more than {COURANT_SAME:.0%}, or the mean curve by more than "
+                         f"{COURANT_SAME:.0%} and twice Mindlin's ({floor:.1%}, the floor a single sample gives)"))
+    return out
+
+
+__all__ = ["Claim", "courant_claims", "courant_measures", "run_claims", "sweep_claims", "to_markdown", "AGREES", "DIFFERS", "NO_NUMBER"]

@@ -62,6 +62,34 @@ def _shear_frames(ds):
     return [i for i, p in enumerate(np.asarray(ds["frame_phase"].values)) if p == shear]
 
 
+def _courant_section(w, comb, cases):
+    """The Courant study's table and its claims (``paper.courant_claims``)."""
+    from .paper import courant_claims, courant_measures, to_markdown
+
+    rows = []
+    for k, c in enumerate(cases):
+        one = comb.isel(case=k)
+        rows.append({"model": str(c["values"]["model.tangential"]), "courant": float(c["values"]["simulation.courant"]),
+                     "ratio": one["stress_ratio"].values, "ev": one["vertical_strain"].values,
+                     "peak": float(one["stress_ratio_peak"]), "residual": float(one["stress_ratio_residual"]),
+                     "ev_final": float(one["epsilon_v_final"])})
+    m = courant_measures(rows)
+    if not m:
+        return
+    w.add("### Against the paper (Courant study)", "",
+          "Each tangential model at its coarsest against its finest Courant number (in the scene's rule): "
+          "the change of the peak and residual stress ratio (relative), of the tau/sigma_n curve (its mean "
+          "absolute difference over the common displacement grid, relative to the finer run's peak) and "
+          "of the final vertical strain. One sample per case: two runs that differ only in dt diverge "
+          "particle by particle, so a difference is bounded below by that divergence (`postprocess/paper.py`).", "",
+          "| model | C | peak change | residual change | curve change | final eps_v change |",
+          "|---|---|---|---|---|---|")
+    for model, x in m.items():
+        w.add(f"| {model} | {x['coarse']:g} vs {x['fine']:g} | {x['peak_change']:.1%} | {x['residual_change']:.1%} | "
+              f"{x['curve_change']:.1%} | {x['ev_change']:.4f} |")
+    w.add("", to_markdown(courant_claims(rows)), "")
+
+
 def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, points=201):
     """Write ``outdir/README.md`` (and PNG figures, and ``sweep_combined.nc``) for a sweep folder;
     returns the path of the report."""
@@ -185,6 +213,9 @@ def make_sweep_report(folder, outdir, command=None, *, tolerance=1e-3, dpi=110, 
                       "shearing (`postprocess/paper.py`).", "", to_markdown(sweep_claims(xs, ends)), "")
         except (TypeError, ValueError):
             pass
+    keys = {v["key"] for v in man["varied"]}
+    if {"model.tangential", "simulation.courant"} <= keys and n_ok >= 2:
+        _courant_section(w, comb, [by_name[n] for n in names])
     # -------- figures
     w.add("## Overlays", "", "One curve per case, labelled by its varied values.", "")
     w.figure(lambda: shear_figure(comb, labels), "sweep_shear.png",

@@ -55,6 +55,7 @@ The package, by what each module holds:
 - ``workers``: the worker processes and the compile probe (``python -m lab.bench worker``)
 - ``runner``: ``BenchOptions`` and ``run_benchmark``, which writes ``bench.json`` and ``README.md``
 - ``summary``, ``report``: the derived figures (``summarize``) and the README (``render_markdown``)
+- ``lockstep``: this checkout against another git revision, timed alternately (``grainlab bench --against REV``)
 
 The names below are re-exported so that ``from lab import bench; bench.NAME`` keeps working;
 the modules of the package import one another, never this ``__init__``.

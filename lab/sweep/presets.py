@@ -37,10 +37,12 @@ PRESETS = {
         "vary": [("model.tangential", ["mindlin", "coulomb_paper"]), ("simulation.courant", ["1.0", "0.1"])],
         "zip": False,
         "overrides": ['simulation.time_step_rule="paper"'],
-        # 11700 -> 2000 spheres: box 60 mm -> 60 x sqrt(2000/11700) = 24.8 mm (12.5 diameters),
-        # shear displacement 2.48 mm (10 % of L, as the paper's 6 mm of 60 mm)
-        "reduced": ["sample.count=2000", "shear_box.length=0.0248", "shear_box.width=0.0248",
-                    "protocol.target_displacement=0.00248"],
+        # 11700 -> 1000 spheres: box 60 mm -> 60 x sqrt(1000/11700) = 17.5 mm (8.8 diameters),
+        # shear displacement 1.75 mm (10 % of L, as the paper's 6 mm of 60 mm). The size the
+        # whole study fits in about two hours on 2 cores: the paper's C = 0.1 takes 5.6 million
+        # steps here (at 2,000 spheres, 8 million steps of twice the work each: about 4 h a case)
+        "reduced": ["sample.count=1000", "shear_box.length=0.01754", "shear_box.width=0.01754",
+                    "protocol.target_displacement=0.001754"],
         "description": "paper sections 4.1-4.3: Mindlin-Deresiewicz and the paper's Coulomb-only law "
                        "at its C = 1.0 and 0.1 (Formula 4, simulation.time_step_rule = paper) on the "
                        "mono-disperse chrome-steel sample (one prepared sample: both are shear-phase "

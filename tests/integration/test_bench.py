@@ -170,3 +170,23 @@ def test_cli_speed_vs_error_calls_the_study(monkeypatch, tmp_path):
                     "command": f"grainlab bench --speed-vs-error --workers 2 --out {tmp_path}"}
     args = parser.parse_args(["bench", "--speed-vs-error", "--workers", "0"])
     assert args.func(args) == 2
+
+
+def test_lockstep_times_each_tree_every_round_and_gives_the_ratio(tmp_path):
+    """Two trees (here both this checkout) alternate round after round in fresh processes;
+    the ratio is the second tree's median over the first's."""
+    from lab.bench import lockstep
+    from paths import REPO
+
+    state = _state_file(tmp_path / "s.csv", n=120)
+    logged = []
+    res = lockstep.lockstep({"before": str(REPO), "after": str(REPO)}, str(state), rounds=2,
+                            log=logged.append, warmup=5, steps=20, repeats=1)
+    assert [len(res[k]["rates"]) for k in ("before", "after")] == [2, 2]
+    assert res["before"]["particles"] == res["after"]["particles"] == 120
+    assert all(r > 0 for k in ("before", "after") for r in res[k]["rates"])
+    assert res["ratio"] == res["after"]["median"] / res["before"]["median"]
+    # the second round starts with the other tree (alternation)
+    assert "before" in logged[0] and "after" in logged[2]
+    res.update(state="s.csv", settings={"rounds": 2}, revision="before")
+    assert "this tree / before" in lockstep.render(res)

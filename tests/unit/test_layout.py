@@ -95,3 +95,13 @@ def test_the_finders_find_what_they_look_for():
 def test_no_project_file_is_loaded_by_path():
     bad = [str(p.relative_to(ROOT)) for p in modules().values() if "spec_from_file_location" in p.read_text()]
     assert not bad, bad
+
+
+MAX_LINES = 400
+
+
+def test_no_project_file_is_over_400_lines():
+    """A module a reader can hold: every project file (outside tests) at most ``MAX_LINES``."""
+    long = {str(p.relative_to(ROOT)): n for p in modules().values()
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert long == {}
