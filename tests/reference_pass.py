@@ -31,6 +31,8 @@ import math
 import numpy as np
 from scipy.integrate import quad
 
+from tolerances import QUADRATURE
+
 EMPTY = {"spring": np.zeros(3), "energy": 0.0, "normal": np.zeros(3), "fdn": 0.0,
          "fd": np.zeros(3), "share": 0.0}
 
@@ -52,7 +54,7 @@ def mean_quarter_power(overlap, half_travel, first):
         return 1.0
     lo = 0.0 if first else max(overlap - half_travel, 0.0)
     hi = overlap + half_travel
-    integral = quad(lambda x: x ** 0.25, lo, hi, epsabs=0, epsrel=1e-13)[0]
+    integral = quad(lambda x: x ** 0.25, lo, hi, epsabs=0, epsrel=QUADRATURE)[0]
     return integral / (2 * half_travel) / overlap ** 0.25
 
 
@@ -62,7 +64,7 @@ def mean_sqrt_r_overlap(r_eff, start, end):
         return math.sqrt(r_eff * max(start, 0.0))
     a, b = min(start, end), max(start, end)
     f = lambda x: math.sqrt(r_eff * max(x, 0.0))                                # noqa: E731
-    integral = quad(f, max(a, 0.0), b, epsabs=0, epsrel=1e-13)[0] if b > 0 else 0.0
+    integral = quad(f, max(a, 0.0), b, epsabs=0, epsrel=QUADRATURE)[0] if b > 0 else 0.0
     return integral / (b - a)
 
 

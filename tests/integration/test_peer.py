@@ -10,6 +10,7 @@ from lab import bench
 from lab import peer_liggghts as pl
 from dem_core.contact.damping import damping_from_restitution
 from dem_core.scenes.generate import lattice_pack
+from tolerances import ROUND_OFF
 
 LOG = """LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled 2022-01-26)
 Memory usage per processor = 9.5014 Mbytes
@@ -37,7 +38,7 @@ def test_the_deck_restitution_gives_grainlab_s_dashpot():
     e_l = pl.liggghts_restitution(dn)
     beta = math.log(e_l) / math.sqrt(math.log(e_l) ** 2 + math.pi ** 2)
     # LIGGGHTS: gamma_n = 2 sqrt(5/6) |beta| sqrt(2 E* sqrt(R d) m*); grainlab: Dn sqrt(6 E* sqrt(R d) m*)
-    assert 2.0 * math.sqrt(5.0 / 6.0) * abs(beta) * math.sqrt(2.0) == pytest.approx(dn * math.sqrt(6.0), rel=1e-12)
+    assert 2.0 * math.sqrt(5.0 / 6.0) * abs(beta) * math.sqrt(2.0) == pytest.approx(dn * math.sqrt(6.0), rel=ROUND_OFF)
     assert pl.liggghts_restitution(0.0) == 1.0
 
 

@@ -11,6 +11,8 @@ from postprocess import plots as P
 from postprocess.vtk import read_vtp
 from synthetic_runs import (DILATANCY, GAMMA_PEAK, SIGMA_N, TAU_PEAK, TAU_RES, U_MAX, shear_dataset)
 from small_runs import short_pour
+from tolerances import (CSV_DIGITS, DILATION_ANGLE, FORMULA5_SUM, GRADING, GRADING_RATIO, PRINCIPAL_ANGLE,
+                        REPORT_PERCENT, REPORT_TABLE, RESIDUAL_STRESS, ROUND_OFF)
 
 
 @pytest.fixture(scope="module")
@@ -40,12 +42,12 @@ def test_shear_response_recovers_the_known_curve(shear):
     dgamma = U_MAX / shear.attrs["sample_height_H0"] / (n_shear - 1)
     assert abs(v["gamma_at_peak"] - GAMMA_PEAK) <= dgamma
     assert v["tau_peak"] == pytest.approx(TAU_PEAK, rel=dgamma / GAMMA_PEAK)
-    assert v["tau_residual"] == pytest.approx(TAU_RES, rel=0.02)
-    assert v["stress_ratio_peak"] == pytest.approx(v["tau_peak"] / SIGMA_N, rel=1e-12)
+    assert v["tau_residual"] == pytest.approx(TAU_RES, rel=RESIDUAL_STRESS)
+    assert v["stress_ratio_peak"] == pytest.approx(v["tau_peak"] / SIGMA_N, rel=ROUND_OFF)
     assert v["friction_angle_peak"] == pytest.approx(math.degrees(math.atan(v["tau_peak"] / SIGMA_N)))
-    assert v["dilation_angle_max"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=1e-9)
-    assert v["dilation_angle_at_peak"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=1e-9)
-    assert v["formula5_imbalance"] == pytest.approx(0.0, abs=1e-12)
+    assert v["dilation_angle_max"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=DILATION_ANGLE)
+    assert v["dilation_angle_at_peak"] == pytest.approx(math.degrees(math.atan(DILATANCY)), abs=DILATION_ANGLE)
+    assert v["formula5_imbalance"] == pytest.approx(0.0, abs=ROUND_OFF)
     assert np.all(np.isfinite(r.curve["tau"].values))
     assert "tau_peak" in r.to_markdown()
 
@@ -54,9 +56,9 @@ def test_shear_response_derives_tau_from_the_force_and_area(shear):
     reduced = shear.drop_vars(["shear_stress", "stress_ratio", "shear_strain"])
     r = postprocess.shear_response(reduced)
     full = postprocess.shear_response(shear)
-    assert np.allclose(r.curve["tau"].values, full.curve["tau"].values, rtol=1e-12)
-    assert np.allclose(r.curve["gamma"].values, full.curve["gamma"].values, rtol=1e-12)
-    assert np.allclose(r.curve["stress_ratio"].values, full.curve["stress_ratio"].values, rtol=1e-12)
+    assert np.allclose(r.curve["tau"].values, full.curve["tau"].values, rtol=ROUND_OFF)
+    assert np.allclose(r.curve["gamma"].values, full.curve["gamma"].values, rtol=ROUND_OFF)
+    assert np.allclose(r.curve["stress_ratio"].values, full.curve["stress_ratio"].values, rtol=ROUND_OFF)
 
 
 def test_shear_response_rejects_a_non_shear_run(pour):
@@ -67,19 +69,19 @@ def test_shear_response_rejects_a_non_shear_run(pour):
 def test_formula5_sums_and_wall_forces(shear):
     f5 = postprocess.formula5_terms(shear)
     ph = shear["phase"].values == 2
-    assert np.allclose(f5["F_st"].values[ph], shear["shear_force_upper"].values[ph], rtol=1e-12)
-    assert np.allclose(f5["F_sb"].values[ph], shear["shear_force_lower"].values[ph], rtol=1e-12)
+    assert np.allclose(f5["F_st"].values[ph], shear["shear_force_upper"].values[ph], rtol=ROUND_OFF)
+    assert np.allclose(f5["F_sb"].values[ph], shear["shear_force_lower"].values[ph], rtol=ROUND_OFF)
     fw = postprocess.formula5_from_walls(shear)
-    assert np.allclose(fw["F_st"][ph], shear["shear_force_upper"].values[ph], rtol=1e-12)
-    assert np.allclose(fw["F_sb"][ph], shear["shear_force_lower"].values[ph], rtol=1e-12)
+    assert np.allclose(fw["F_st"][ph], shear["shear_force_upper"].values[ph], rtol=ROUND_OFF)
+    assert np.allclose(fw["F_sb"][ph], shear["shear_force_lower"].values[ph], rtol=ROUND_OFF)
     wf = postprocess.wall_forces(shear)
     assert np.allclose(wf["total"].values, -shear["wall_force"].values)
     # the friction and normal-contact parts of each half's force add up to it (Fig. 6)
     fn = postprocess.formula5_from_walls(shear, part="normal")
     ft = postprocess.formula5_from_walls(shear, part="tangential")
     for k in ("F_st", "F_sb"):
-        assert np.allclose(fn[k] + ft[k], fw[k], rtol=1e-12, atol=0)
-        assert np.allclose(ft[k][ph], 0.2 * fw[k][ph], rtol=1e-12)        # the synthetic split is 80 / 20
+        assert np.allclose(fn[k] + ft[k], fw[k], rtol=ROUND_OFF, atol=0)
+        assert np.allclose(ft[k][ph], 0.2 * fw[k][ph], rtol=ROUND_OFF)        # the synthetic split is 80 / 20
     with pytest.raises(ValueError, match="part must be one of"):
         postprocess.formula5_from_walls(shear, part="friction")
 
@@ -115,7 +117,7 @@ def test_fabric_of_the_lattice(shear):
     assert fb.counts.sum() == 2 * (nx + nz)                    # y normals have no x-z angle
     assert np.array_equal(fb.counts[:18], fb.counts[18:])       # centrally symmetric
     assert fb.anisotropy == pytest.approx((nx - nz) / (nx + nz))
-    assert fb.principal_angle == pytest.approx(0.0, abs=1e-12) or fb.principal_angle == pytest.approx(np.pi)
+    assert fb.principal_angle == pytest.approx(0.0, abs=PRINCIPAL_ANGLE) or fb.principal_angle == pytest.approx(np.pi)
     assert np.trace(fb.tensor) == pytest.approx(1.0)
     assert fb.tensor[0, 0] == pytest.approx(nx / fb.n_contacts)
 
@@ -232,8 +234,8 @@ def test_report_of_a_real_non_shear_run(pour, tmp_path):
     row = [l for l in md.splitlines() if l.startswith("| D_f (sliding friction) |")][-1].split("|")
     total, spheres, walls = (float(row[k]) for k in (2, 3, 4))
     assert total == pytest.approx(float(split["dissipated_sliding_friction_spheres"].values[-1])
-                                  + float(split["dissipated_sliding_friction_walls"].values[-1]), rel=1e-3)
-    assert spheres + walls == pytest.approx(total, rel=1e-3)
+                                  + float(split["dissipated_sliding_friction_walls"].values[-1]), rel=REPORT_TABLE)
+    assert spheres + walls == pytest.approx(total, rel=REPORT_TABLE)
 
 
 def test_report_of_shear_runs_with_overlays(shear_file, tmp_path):
@@ -290,9 +292,9 @@ def test_formula5_curves_are_the_signed_terms_and_add_up_to_each_total(shear):
             sign = -1.0 if label.startswith("-") else 1.0
             data = f5[name].values[idx]
             # the legend's sign is the sign of the plotted data relative to the term
-            assert np.allclose(lines[label], sign * data * scale, rtol=1e-12, atol=0.0)
-        assert np.allclose(sum(lines[k] for k in terms), lines[total], rtol=1e-9,
-                           atol=1e-9 * np.max(np.abs(lines[total])))
+            assert np.allclose(lines[label], sign * data * scale, rtol=ROUND_OFF, atol=0.0)
+        assert np.allclose(sum(lines[k] for k in terms), lines[total], rtol=FORMULA5_SUM,
+                           atol=FORMULA5_SUM * np.max(np.abs(lines[total])))
 
 
 def test_log_axes_are_bound_by_the_data(shear):
@@ -345,7 +347,7 @@ def test_report_compares_runs_with_a_measured_curve(shear_file, shear, tmp_path)
     m = read_measured(csv_path)
     assert m.label == "bench test" and m.vertical_strain_percent is not None
     sim_peak = postprocess.shear_response(shear).values["stress_ratio_peak"]
-    assert m.peak[0] == pytest.approx(1.10 * sim_peak, rel=1e-6)      # the peak row is kept
+    assert m.peak[0] == pytest.approx(1.10 * sim_peak, rel=CSV_DIGITS)      # the peak row is kept
     out = tmp_path / "report"
     assert main(["report", str(shear_file), "-o", str(out), "--compare", str(csv_path)]) == 0
     text = (out / "README.md").read_text()
@@ -353,7 +355,8 @@ def test_report_compares_runs_with_a_measured_curve(shear_file, shear, tmp_path)
     assert (out / "compare_measured.png").stat().st_size > 5000
     # the table's peak difference: the simulation is 1/1.1 of the 'measurement'
     line = [l for l in text.splitlines() if "peak difference" in l][0]
-    assert float(line.split("|")[3].strip().rstrip("%").strip()) == pytest.approx((1 / 1.10 - 1) * 100, abs=0.05)
+    assert float(line.split("|")[3].strip().rstrip("%").strip()) == pytest.approx((1 / 1.10 - 1) * 100,
+                                                                                abs=REPORT_PERCENT)
     fig = P.compare_figure([shear], [m], ["run"])
     markers = [l for l in fig.axes[0].get_lines() if l.get_linestyle() in ("None", "none")]
     assert len(markers) == 1 and len(markers[0].get_xdata()) == len(m.gamma_percent)
@@ -391,12 +394,12 @@ def test_grain_size_recovers_the_grading_a_sample_was_drawn_from():
     assert g.percent_finer[-1] == pytest.approx(100.0) and np.all(np.diff(g.percent_finer) >= 0)
     # at every interior point of the table, the mass below its diameter is its percent passing
     for dk, pk in table[1:-1]:
-        assert percent_diameter(g.diameter, g.percent_finer, pk) == pytest.approx(dk, rel=5e-3)
+        assert percent_diameter(g.diameter, g.percent_finer, pk) == pytest.approx(dk, rel=GRADING)
     # D60 is a table point; D10 lies in the first interval, log-linear in the mass
-    assert g.characteristic["D60"] == pytest.approx(0.0024, rel=5e-3)
+    assert g.characteristic["D60"] == pytest.approx(0.0024, rel=GRADING)
     d10 = math.exp(math.log(0.0015) + 10 / 15 * (math.log(0.0018) - math.log(0.0015)))
-    assert g.characteristic["D10"] == pytest.approx(d10, rel=5e-3)
-    assert g.uniformity == pytest.approx(0.0024 / d10, rel=1e-2)
+    assert g.characteristic["D10"] == pytest.approx(d10, rel=GRADING)
+    assert g.uniformity == pytest.approx(0.0024 / d10, rel=GRADING_RATIO)
     # a mono-disperse sample: every D is its diameter, Cu = Cc = 1
     mono = grain_size(xr.Dataset({"radius": ("particle", np.full(50, 1e-3))}))
     assert set(mono.characteristic.values()) == {2e-3} and mono.uniformity == 1.0 and mono.curvature == 1.0

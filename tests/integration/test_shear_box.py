@@ -9,6 +9,9 @@ from dem_core.protocols.shear_run import run_shear_test
 from dem_core.scenes.sample import mass_grading, sample_diameters
 from dem_core.scenes.shear_names import FORMULA5_LOWER, FORMULA5_UPPER
 from small_runs import DEMO, SMALL
+from tolerances import (CARRIED_OVER, FORCE_FLOOR, FORMULA5_EVENT, FORMULA5_EVENTS, FORMULA5_P95, GRADING_PERCENT,
+                        IMPULSE_MOMENTUM, INERTIAL_NUMBER, MOMENTUM_RATE, POSITION_ROUND_OFF, RECOMPUTED, ROUND_OFF,
+                        SERVO_MAX, SERVO_MEDIAN, SERVO_P95, SHEAR_CLOSURE)
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
@@ -17,21 +20,12 @@ def run(tmp_path_factory):
     return path, summary
 
 
-# The servo holds sigma_n on target between the sample's rearrangements (median deviation
-# 0.05-0.24 % in 22 runs of this box: seeds 1-7, main and checkpoint-seeded runs, on two
-# kernels that differ only in rounding); a rearrangement drops the stress before the servo
-# catches it, by an amount that is one event's: p95 0.25-3.3 %, worst sample 0.6-14 % over
-# those runs (the same seed moved from 3.4 % to 5.3 % between the two kernels). The bounds
-# below hold the median tightly and the events loosely.
-SERVO_MEDIAN, SERVO_P95, SERVO_MAX = 0.005, 0.04, 0.2
-
-
 def assert_servo_holds(path, summary):
     ds = xr.open_dataset(path)
     shear = ds.isel(time=np.flatnonzero(ds["phase"].values == 2))
     target = float(ds.attrs["normal_stress_target"])
     deviation = np.abs(shear["normal_stress"].values - target) / target
-    assert np.isclose(np.percentile(deviation, 95), summary["servo_p95_deviation"], rtol=1e-9)
+    assert np.isclose(np.percentile(deviation, 95), summary["servo_p95_deviation"], rtol=RECOMPUTED)
     assert np.median(deviation) < SERVO_MEDIAN
     assert summary["servo_p95_deviation"] < SERVO_P95 and summary["servo_max_deviation"] < SERVO_MAX
 
@@ -55,13 +49,13 @@ def test_formula5_terms_add_up_and_halves_agree(run):
     shear = ds.isel(time=np.flatnonzero(ds["phase"].values == 2))
     upper = sum(sign * shear[f"formula5_{name}"] for name, (_w, sign) in FORMULA5_UPPER.items())
     lower = sum(sign * shear[f"formula5_{name}"] for name, (_w, sign) in FORMULA5_LOWER.items())
-    assert np.allclose(upper, shear["shear_force_upper"], rtol=1e-12, atol=1e-12)
-    assert np.allclose(lower, shear["shear_force_lower"], rtol=1e-12, atol=1e-12)
+    assert np.allclose(upper, shear["shear_force_upper"], rtol=ROUND_OFF, atol=FORCE_FLOOR)
+    assert np.allclose(lower, shear["shear_force_lower"], rtol=ROUND_OFF, atol=FORCE_FLOOR)
     # and each term is the x-force of its wall piece as the dataset stores it per wall
     names = [str(n) for n in ds["wall_name"].values]
     fx = -shear["wall_force"].isel(xyz=0)   # force of the walls on the particles
     ntl = fx.isel(wall=names.index("upper_left")) + fx.isel(wall=names.index("rim_upper"))
-    assert np.allclose(shear["formula5_F_ntl"], ntl, rtol=1e-12, atol=1e-12)
+    assert np.allclose(shear["formula5_F_ntl"], ntl, rtol=ROUND_OFF, atol=FORCE_FLOOR)
     # quasi-static: the two halves carry the same shear force within 2 % of the peak at 95 % of
     # the samples, and rarely differ by more than 5 %. Single rearrangements of this 400-sphere
     # box are real momentum changes (F_st - F_sb = dPx/dt) whose size is one event's: the same
@@ -69,14 +63,14 @@ def test_formula5_terms_add_up_and_halves_agree(run):
     # at 16 % (3 and 2 of 197 samples above 5 %; p95 1.9 % and 1.1 %; seeds 1-3: 1.7-6.7 % at
     # worst, 0-1 samples above 5 %). So the test counts the events instead of bounding the
     # largest: a dynamic test would exceed 5 % at many samples.
-    assert summary["formula5_p95_mismatch"] < 0.02
+    assert summary["formula5_p95_mismatch"] < FORMULA5_P95
     f_st = shear["shear_force_upper"].values
     f_sb = shear["shear_force_lower"].values
     u = shear["shear_displacement"].values
     steady = u >= 0.02 * np.nanmax(u)
     mismatch = np.abs(f_st - f_sb)[steady] / np.nanmax(np.abs(f_sb))
-    assert np.isclose(mismatch.max(), summary["formula5_max_mismatch"], rtol=1e-9)
-    assert np.count_nonzero(mismatch > 0.05) <= 0.02 * mismatch.size
+    assert np.isclose(mismatch.max(), summary["formula5_max_mismatch"], rtol=RECOMPUTED)
+    assert np.count_nonzero(mismatch > FORMULA5_EVENT) <= FORMULA5_EVENTS * mismatch.size
 
 
 def test_wall_impulses_equal_momentum_change(run):
@@ -87,21 +81,21 @@ def test_wall_impulses_equal_momentum_change(run):
     px = ds["momentum"].isel(xyz=0).values
     jx = ds["wall_impulse"].isel(xyz=0).sum("wall").values
     scale = np.abs(ds["wall_impulse"].isel(xyz=0)).sum("wall").values.max()
-    assert np.max(np.abs((px - px[0]) - (jx - jx[0]))) < 1e-9 * scale
+    assert np.max(np.abs((px - px[0]) - (jx - jx[0]))) < IMPULSE_MOMENTUM * scale
     # and the sampled F_st - F_sb tracks the momentum rate on average over the shear phase
     sel = ds["phase"].values == 2
     t = ds["time"].values[sel]
     mean_rate = (px[sel][-1] - px[sel][0]) / (t[-1] - t[0])
     mean_diff = np.trapezoid((ds["shear_force_upper"] - ds["shear_force_lower"]).values[sel], t) / (t[-1] - t[0])
     peak = float(np.abs(ds["shear_force_lower"].values[sel]).max())
-    assert abs(mean_rate - mean_diff) < 0.02 * peak
+    assert abs(mean_rate - mean_diff) < MOMENTUM_RATE * peak
 
 
 def test_servo_holds_normal_stress_and_ledger_closes(run):
     path, summary = run
     assert_servo_holds(path, summary)
-    assert summary["max_inertial_number"] <= 6e-4
-    assert summary["shear_closure_relative_to_work"] < 5e-3
+    assert summary["max_inertial_number"] <= INERTIAL_NUMBER
+    assert summary["shear_closure_relative_to_work"] < SHEAR_CLOSURE
     assert summary["peak_stress_ratio"] > 0.1
 
 
@@ -109,7 +103,7 @@ def test_grading_sampler_matches_mass_grading():
     table = [[1.5e-3, 0.0], [1.8e-3, 15.0], [2.1e-3, 35.0], [2.4e-3, 60.0], [2.7e-3, 82.0], [3.0e-3, 100.0]]
     d = sample_diameters(table, 20000, seed=3)
     got = mass_grading(d, [row[0] for row in table])
-    assert np.max(np.abs(got - np.array([row[1] for row in table]))) < 1.0  # percent passing
+    assert np.max(np.abs(got - np.array([row[1] for row in table]))) < GRADING_PERCENT
 
 
 def test_checkpoint_seeds_a_shear_run(run, tmp_path):
@@ -128,7 +122,7 @@ def test_checkpoint_seeds_a_shear_run(run, tmp_path):
     ds0, ds1 = xr.open_dataset(path), xr.open_dataset(out)
     # the seeded run starts where the first one started shearing: same particles, same cap
     k0 = int(np.flatnonzero(ds0["frame_phase"].values == 1)[-1])
-    assert np.allclose(ds1["position"].isel(frame=0), ds0["position"].isel(frame=k0), atol=1e-12)
+    assert np.allclose(ds1["position"].isel(frame=0), ds0["position"].isel(frame=k0), atol=POSITION_ROUND_OFF)
     assert_servo_holds(out, seeded)
     with pytest.raises(SceneError, match="prepared with other settings"):
         run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.normal_stress=80e3"]),
@@ -146,12 +140,12 @@ def test_tangential_model_switch_keeps_the_ledger_continuous(run, tmp_path):
     assert s["tangential_model"] == "coulomb"
     ds = xr.open_dataset(out)
     assert "tangential=coulomb" in ds.attrs["contact_model"]
-    assert s["shear_closure_relative_to_work"] < 5e-3
+    assert s["shear_closure_relative_to_work"] < SHEAR_CLOSURE
     d0 = xr.open_dataset(path)
     k = int(np.flatnonzero(d0["phase"].values == 1)[-1])
     # cumulative dissipation continues from the prepared sample's value
     assert float(ds["energy_dissipated_normal_damping"][0]) == pytest.approx(
-        float(d0["energy_dissipated_normal_damping"][k]), rel=1e-9)
+        float(d0["energy_dissipated_normal_damping"][k]), rel=CARRIED_OVER)
     # the Coulomb model holds no spring energy (test_solver checks that the switch books it)
     shear = np.flatnonzero(ds["phase"].values == 2)
     assert np.all(ds["energy_elastic_tangential"].values[shear] == 0.0)

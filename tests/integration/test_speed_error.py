@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from small_runs import TINY  # the sweep tests' tiny shear scene
+from tolerances import ROUND_OFF, TINY_SHEAR_CLOSURE
 
 
 def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):
@@ -24,9 +25,10 @@ def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):
     assert coarse["tau_spread"] > 0 and coarse["ev_spread"] > 0 and coarse["peak_spread"] > 0
     data = json.load(open(os.path.join(out, "speed_vs_error.json")))
     peaks = [s["peak_stress_ratio"] for s in data["per_seed"] if s["courant"] == 0.25]
-    assert len(peaks) == 2 and coarse["peak_spread"] == pytest.approx(abs(peaks[0] - peaks[1]) / math.sqrt(2), rel=1e-12)
+    assert len(peaks) == 2
+    assert coarse["peak_spread"] == pytest.approx(abs(peaks[0] - peaks[1]) / math.sqrt(2), rel=ROUND_OFF)
     coarse_peaks = [s["peak_stress_ratio"] for s in data["per_seed"] if s["courant"] == 0.5]
-    assert coarse["peak_deviation"] == pytest.approx(abs(np.mean(coarse_peaks) - np.mean(peaks)), rel=1e-12)
+    assert coarse["peak_deviation"] == pytest.approx(abs(np.mean(coarse_peaks) - np.mean(peaks)), rel=ROUND_OFF)
     # the verdict is the stated rule, recomputed here
     expect = (coarse["tau_deviation"] <= coarse["tau_spread"] and coarse["ev_deviation"] <= coarse["ev_spread"]
               and coarse["peak_deviation"] <= coarse["peak_spread"] and coarse["closure"] < 0.01)
@@ -35,7 +37,8 @@ def test_speed_vs_error_study_compares_ensembles_with_their_spread(tmp_path):
     assert rec["within_spread"] == (0.5 if expect else None) and rec["seeds"] == 2
     # the closure residual is the integration error, small at both C (its fall with dt is tested
     # where it is deterministic: test_solver, the pour's closure order)
-    assert 0 < ref[0]["closure"] < 1e-3 and coarse["closure"] < 1e-3 and rec["closure_only"] == 0.5
+    assert 0 < ref[0]["closure"] < TINY_SHEAR_CLOSURE and coarse["closure"] < TINY_SHEAR_CLOSURE
+    assert rec["closure_only"] == 0.5
     # the table counts the shear steps only (the preparing case's file also holds its preparation)
     assert abs(coarse["steps"] - ref[0]["steps"] / 2) <= 1
     for name in ("README.md", "speed_vs_error.png", "speed_vs_error_curves.png", "speed_vs_error.json"):

@@ -22,6 +22,7 @@ from lab.sweep import (case_name, dataset_status, dimension_names, local_cluster
                        plan_sweep, preset, read_manifest, run_sweep, split_values)
 from grainlab.cli import main  # noqa: E402
 from small_runs import TINY  # noqa: E402
+from tolerances import ROUND_OFF, SHEAR_START_WORK, TINY_CLOSURE  # noqa: E402
 
 
 BASE_VARY = ["interactions.0.friction=0.1,0.3", "simulation.courant=0.3,0.25"]
@@ -181,8 +182,8 @@ def test_combined_dataset_and_report(base, tmp_path):
     assert np.all(np.isfinite(comb["shear_stress"].values))
     # the energies count from the start of shearing; the work grows with u in every case
     W = comb["energy_work_boundary"].transpose("friction", "courant", "u").values
-    assert np.all(np.abs(W[..., 0]) < 0.05 * W[..., -1]) and np.all(W[..., -1] > 0)
-    assert np.all(comb["closure_residual_max_relative"].values < 1e-3)
+    assert np.all(np.abs(W[..., 0]) < SHEAR_START_WORK * W[..., -1]) and np.all(W[..., -1] > 0)
+    assert np.all(comb["closure_residual_max_relative"].values < TINY_CLOSURE)
     flat = combine_sweep(out, points=101, unstack=False)
     assert flat.sizes["case"] == 4 and list(flat["case"].values) == NAMES
     assert flat["prepared"].values.tolist() == [1, 0, 0, 0]
@@ -194,7 +195,7 @@ def test_combined_dataset_and_report(base, tmp_path):
         D = energy.balance(ds, "shear").summary["dissipation"]
         plane = (float(ds.attrs["normal_stress_target"]) * float(ds.attrs["area_A0"])
                  * float(np.nanmax(ds["shear_displacement"].values)))
-    assert float(flat["dissipation_normalised"].values[0]) == pytest.approx(D / plane, rel=1e-12)
+    assert float(flat["dissipation_normalised"].values[0]) == pytest.approx(D / plane, rel=ROUND_OFF)
     assert np.all((flat["sliding_fraction"].values >= 0) & (flat["sliding_fraction"].values <= 1))
     # a one-key sweep: the key's values become the dimension
     one = flat.isel(case=[0, 2]).drop_vars("courant")

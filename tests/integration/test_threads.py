@@ -10,6 +10,7 @@ import pytest
 
 from dem_core import threads as th
 from dem_core.errors import SceneError
+from tolerances import SUBSET_EDGE
 
 CLEAN_ENV = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
 
@@ -106,7 +107,7 @@ def test_threading_bench_columns_crossover_and_verdict():
     col = bt.subset_state(state, 500)
     a, b, _ = col["box"]
     assert abs(len(col["position"]) - 500) <= 10 and a == b
-    assert np.all(col["position"][:, :2] + 0.001 <= a + 1e-15)            # whole spheres inside
+    assert np.all(col["position"][:, :2] + 0.001 <= a + SUBSET_EDGE)            # whole spheres inside
     rows = [{"n": 100, "mps_1": 4.0, "mps_2": 2.0, "auto_threads": 1},
             {"n": 400, "mps_1": 4.0, "mps_2": 4.4, "auto_threads": 2},
             {"n": 800, "mps_1": 4.0, "mps_2": 3.9, "auto_threads": 2},    # one dip above: not yet paying

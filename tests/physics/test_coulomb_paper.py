@@ -24,7 +24,7 @@ from dem_core import Interaction, Simulation
 from dem_core.contact.tangential import TANGENTIAL_LAWS
 from dem_core.materials import effective_modulus
 from dem_core.scenes.impacts import RIGID_WALL, floor_wall, material
-from tolerances import OBLIQUE
+from tolerances import CLOSURE_ROLL, FIRST_ORDER, MINDLIN_SLIP_RATIO, OBLIQUE, ROLLING_INCLINE
 
 RADIUS = 1e-3
 V0 = 0.05          # [m/s]
@@ -104,16 +104,13 @@ def test_the_papers_law_is_registered_and_history_free():
 def test_sliding_then_rolling_matches_coulombs_closed_form(tangential):
     v, closure = rolled(tangential, 0.2)
     assert v == pytest.approx(5.0 / 7.0 * V0, rel=OBLIQUE)
-    assert closure < 1e-3
-
-
-FIRST_ORDER = 0.05      # a ratio of 2 for dt / 2, for a single sphere (no chaos)
+    assert closure < CLOSURE_ROLL
 
 
 def test_on_an_incline_the_papers_law_chatters_in_proportion_to_dt():
     cases = [on_incline("coulomb_paper", c) for c in (0.2, 0.1, 0.05)]
     for case in cases:
-        assert case["v"] == pytest.approx(1.0, abs=1e-3)           # it rolls
+        assert case["v"] == pytest.approx(1.0, abs=ROLLING_INCLINE)  # it rolls
         assert case["sliding"] == 1                                 # but never sticks
         assert 0.0 < case["rms_slip"] < 3.5 * MU * G * math.cos(TILT) * case["dt"]
         assert case["friction"] > 0.0 and case["damping"] == 0.0
@@ -125,10 +122,10 @@ def test_on_an_incline_the_papers_law_chatters_in_proportion_to_dt():
 def test_on_an_incline_mindlin_sticks_and_the_regularised_law_creeps_whatever_dt():
     mindlin = [on_incline("mindlin", c) for c in (0.2, 0.1)]
     for case in mindlin:
-        assert case["v"] == pytest.approx(1.0, abs=1e-3)
+        assert case["v"] == pytest.approx(1.0, abs=ROLLING_INCLINE)
         assert case["sliding"] == 0 and case["friction"] == 0.0
     # the spring's elastic slip oscillation is set by the stiffness, not by dt
-    assert mindlin[0]["rms_slip"] / mindlin[1]["rms_slip"] == pytest.approx(1.0, rel=0.25)
+    assert mindlin[0]["rms_slip"] / mindlin[1]["rms_slip"] == pytest.approx(1.0, rel=MINDLIN_SLIP_RATIO)
     regularised = [on_incline("coulomb", c) for c in (0.2, 0.1)]
     for case in regularised:
         # below the cap it is a dashpot: no sliding friction, its work is tangential damping

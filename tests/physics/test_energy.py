@@ -10,6 +10,9 @@ from synthetic_runs import R as RADIUS
 from synthetic_runs import Z_BAND, energy_dataset, residual_of, shear_dataset
 from paths import REPO
 from small_runs import short_pour
+from tolerances import (BALANCE_RESIDUAL, BALANCE_RESIDUAL_J, BALANCE_VS_SOLVER, BALANCE_VS_SOLVER_RELATIVE,
+                        DISSIPATION_DROP, FLOOR, FRAME_TIME, RESIDUAL_FLOOR, ROUND_OFF, SHARE_SCALE_FLOOR, SHARES,
+                        STORED_DIFFERENCE)
 
 ROOT = str(REPO)
 
@@ -25,9 +28,9 @@ def test_balance_finds_the_injected_residual():
     t = ds["time"].values
     b = energy.balance(ds, tolerance=1e-3)
     R = residual_of(t) - residual_of(t[0])
-    assert b.summary["residual"] == pytest.approx(R[-1], rel=1e-9, abs=1e-18)
-    assert b.summary["residual_max_abs"] == pytest.approx(np.max(np.abs(R)), rel=1e-9)
-    assert np.allclose(b.series["residual"].values, R, rtol=0, atol=1e-15)
+    assert b.summary["residual"] == pytest.approx(R[-1], rel=BALANCE_RESIDUAL, abs=RESIDUAL_FLOOR)
+    assert b.summary["residual_max_abs"] == pytest.approx(np.max(np.abs(R)), rel=BALANCE_RESIDUAL)
+    assert np.allclose(b.series["residual"].values, R, rtol=0, atol=BALANCE_RESIDUAL_J)
     # hand computation of the denominators
     W = ds["energy_work_boundary"].values - ds["energy_work_boundary"].values[0]
     D = sum(ds[v].values - ds[v].values[0] for v in ds.data_vars if ds[v].attrs.get("energy_kind") == "dissipation")
@@ -39,7 +42,7 @@ def test_balance_finds_the_injected_residual():
     pot = ds["energy_potential_gravity"].values - ds["energy_potential_gravity"].values[0]
     scale = max(np.max(np.abs(W)), np.max(D), np.max(np.abs(pot)))
     assert b.summary["residual_relative"] == pytest.approx(np.max(np.abs(R)) / scale)
-    assert b.summary["stored_consistent"] is True and b.summary["stored_difference"] < 1e-15
+    assert b.summary["stored_consistent"] is True and b.summary["stored_difference"] < BALANCE_RESIDUAL_J
     # the verdict follows the tolerance around the known relative residual
     rel = np.max(np.abs(R)) / scale
     assert energy.balance(ds, tolerance=2 * rel).passed
@@ -57,7 +60,7 @@ def test_balance_finds_the_injected_residual():
 def test_balance_reports_a_stored_residual_that_disagrees():
     b = energy.balance(energy_dataset(consistent=False))
     assert b.summary["stored_consistent"] is False
-    assert b.summary["stored_difference"] == pytest.approx(1e-6 * 0.5, rel=1e-6)
+    assert b.summary["stored_difference"] == pytest.approx(1e-6 * 0.5, rel=STORED_DIFFERENCE)
     assert any("differs" in n for n in b.notes)
 
 
@@ -84,7 +87,7 @@ def test_terms_from_a_phase_start_at_zero():
         assert tr[t].values[0] == 0.0
         assert tr[t].attrs["initial_value"] == ds[f"energy_{t}"].values[k0]
     t = ds["time"].values
-    assert np.allclose(tr["residual"].values, residual_of(t[k0:]) - residual_of(t[k0]), atol=1e-15)
+    assert np.allclose(tr["residual"].values, residual_of(t[k0:]) - residual_of(t[k0]), atol=BALANCE_RESIDUAL_J)
     assert np.allclose(tr["work_boundary_wall"].sum("wall").values, tr["work_boundary"].values)
     b = energy.balance(ds, phase=1)
     assert b.phase == "1" and b.summary["residual"] == pytest.approx(residual_of(t[-1]) - residual_of(t[k0]))
@@ -102,7 +105,8 @@ def test_balance_flags_a_decreasing_dissipation():
     ds["energy_dissipated_rolling_friction"].values[:] = v
     b = energy.balance(ds)
     assert "dissipated_rolling_friction" in b.summary["decreasing_dissipation"]
-    assert b.summary["decreasing_dissipation"]["dissipated_rolling_friction"] == pytest.approx(1e-5 - step, rel=1e-3)
+    assert b.summary["decreasing_dissipation"]["dissipated_rolling_friction"] == pytest.approx(1e-5 - step,
+                                                                                            rel=DISSIPATION_DROP)
     # a model term (the spring residue, either sign) is not flagged
     assert "tangential_spring_residue" not in b.summary["decreasing_dissipation"]
 
@@ -121,8 +125,8 @@ def test_maps_locate_the_band_and_conserve_the_totals():
     assert m.band.thickness <= 4 * RADIUS and m.band.fraction >= 0.5 and m.band.concentration > 2
     for f in m.fields:
         total = float(m.particles[f].sum())
-        assert float(m.grid[f].sum()) == pytest.approx(total, rel=1e-12, abs=1e-300)
-        assert np.allclose(m.slices[f].sum("y_slice").values, m.grid[f].values, rtol=1e-12, atol=1e-300)
+        assert float(m.grid[f].sum()) == pytest.approx(total, rel=ROUND_OFF, abs=FLOOR)
+        assert np.allclose(m.slices[f].sum("y_slice").values, m.grid[f].values, rtol=ROUND_OFF, atol=FLOOR)
     assert int(m.grid["count"].sum()) == ds.sizes["particle"]
     # frame by shear displacement, and dissipation counted from the start of shearing
     k = energy.frame_index(ds, displacement=ds["shear_displacement"].values[-1])
@@ -134,7 +138,7 @@ def test_maps_locate_the_band_and_conserve_the_totals():
     fk = np.searchsorted(ds["time"].values, ds["frame_time"].values)
     expect = sum(ds[f"energy_{t}"].values[fk[k]] - ds[f"energy_{t}"].values[fk[kb]]
                  for t in energy.term_names(ds, "dissipation"))
-    assert float(ms.particles["dissipated_total"].sum()) == pytest.approx(expect, rel=1e-9)
+    assert float(ms.particles["dissipated_total"].sum()) == pytest.approx(expect, rel=SHARES)
     summary = m.summary()
     assert set(summary["field"]) == set(m.fields)
     counts, edges = m.distribution("dissipated_total", bins=10)
@@ -155,7 +159,7 @@ def test_particle_shares_sum_to_the_global_terms(pour):
     ds = energy.open_dataset(pour)
     t, ft = ds["time"].values, ds["frame_time"].values
     fk = np.array([int(np.argmin(np.abs(t - x))) for x in ft])
-    assert np.allclose(t[fk], ft, rtol=0, atol=1e-12)
+    assert np.allclose(t[fk], ft, rtol=0, atol=FRAME_TIME)
     kinds = energy.term_kinds(ds)
     checked = 0
     for name in ds.data_vars:
@@ -164,22 +168,22 @@ def test_particle_shares_sum_to_the_global_terms(pour):
             assert kinds[term] in ("dissipation", "model")
             s = ds[name].sum("particle").values
             g = ds[f"energy_{term}"].values[fk]
-            scale = max(np.max(np.abs(g)), 1e-30)
-            assert np.max(np.abs(s - g)) <= 1e-9 * scale, term
+            scale = max(np.max(np.abs(g)), SHARE_SCALE_FLOOR)
+            assert np.max(np.abs(s - g)) <= SHARES * scale, term
             checked += 1
     assert checked == 5
     el = ds["particle_elastic_energy"].sum("particle").values
     g = (ds["energy_elastic_normal"] + ds["energy_elastic_tangential"]).values[fk]
-    assert np.allclose(el, g, rtol=1e-9, atol=1e-9 * np.max(np.abs(g)))
+    assert np.allclose(el, g, rtol=SHARES, atol=SHARES * np.max(np.abs(g)))
     kin = ds["particle_kinetic_energy"].sum("particle").values
     g = (ds["energy_kinetic_translational"] + ds["energy_kinetic_rotational"]).values[fk]
-    assert np.allclose(kin, g, rtol=1e-9, atol=1e-12 * np.max(g))
-    assert max(energy.shares_check(ds).values()) < 1e-9
+    assert np.allclose(kin, g, rtol=SHARES, atol=ROUND_OFF * np.max(g))
+    assert max(energy.shares_check(ds).values()) < SHARES
     # maps at every frame carry the same totals
     for k in range(ds.sizes["frame"]):
         m = energy.maps(ds, frame=k)
-        assert float(m.grid["elastic"].sum()) == pytest.approx(el[k], rel=1e-9, abs=1e-300)
-        assert float(m.grid["kinetic"].sum()) == pytest.approx(kin[k], rel=1e-9, abs=1e-300)
+        assert float(m.grid["elastic"].sum()) == pytest.approx(el[k], rel=SHARES, abs=FLOOR)
+        assert float(m.grid["kinetic"].sum()) == pytest.approx(kin[k], rel=SHARES, abs=FLOOR)
 
 
 def test_balance_of_a_real_run_agrees_with_the_solver(pour):
@@ -187,16 +191,16 @@ def test_balance_of_a_real_run_agrees_with_the_solver(pour):
     b = energy.balance(ds)
     assert b.summary["stored_consistent"] is True
     assert np.allclose(b.series["residual"].values, ds["closure_residual"].values,
-                       rtol=0, atol=1e-9 * b.summary["scale"])
+                       rtol=0, atol=BALANCE_VS_SOLVER * b.summary["scale"])
     # the solver's relative residual is |R| over the energy exchanged: at the end of a pour into
     # a closed box, the larger of the dissipation and the potential energy gravity released
     d_pot = abs(float(ds["energy_potential_gravity"].values[-1] - ds["energy_potential_gravity"].values[0]))
     exchanged = max(b.summary["dissipation"], d_pot)
     assert exchanged == d_pot or exchanged == b.summary["dissipation"]
     assert abs(b.summary["residual"]) / exchanged == pytest.approx(
-        float(ds["closure_residual_relative"].values[-1]), rel=1e-6)
+        float(ds["closure_residual_relative"].values[-1]), rel=BALANCE_VS_SOLVER_RELATIVE)
     assert b.summary["residual_relative_dissipation"] == pytest.approx(
-        abs(b.summary["residual"]) / b.summary["dissipation"], rel=1e-12)
+        abs(b.summary["residual"]) / b.summary["dissipation"], rel=ROUND_OFF)
     assert np.isnan(b.summary["residual_relative_work"])  # fixed walls do no work
     assert energy.check_wall_work(ds) == 0.0
 

@@ -12,6 +12,8 @@ import xarray as xr
 from dem_core import Interaction, Material, Scene, SceneError, Simulation, SimulationError, Wall, box_walls
 from dem_core.materials import effective_modulus, hertz_impact
 from naive import brute_force_pairs
+from tolerances import (CLOSURE_COURANT_ONE, COLUMN_LOAD, HARD_CLOSURE, HERTZ_COARSE, OVERLAP_RELEASE,
+                        POSITION_ROUND_OFF, REBOUND_SPEED, RECOMPUTED)
 
 STEEL = Material.from_shear_modulus("steel", 7800.0, 79e9, 0.28)
 RIGID = Material("rigid", rigid=True)
@@ -41,9 +43,9 @@ def test_50_m_per_s_steel_impact_is_stable_and_hertzian():
         worst = max(worst, float(c["overlap"].max()) if c["overlap"].size else 0.0)
     assert finite_state(sim)
     assert worst / r < 0.1                                   # about 5 % of the radius
-    assert worst == pytest.approx(expected.max_overlap, rel=1e-2)
+    assert worst == pytest.approx(expected.max_overlap, rel=HERTZ_COARSE)
     vx = sim.state_by_id()["velocity"][:, 0]
-    assert vx[0] == pytest.approx(-v, rel=1e-3) and vx[1] == pytest.approx(v, rel=1e-3)  # elastic
+    assert vx[0] == pytest.approx(-v, rel=REBOUND_SPEED) and vx[1] == pytest.approx(v, rel=REBOUND_SPEED)  # elastic
 
 
 # ------------------------------------------------------------------ 10:1 size ratio
@@ -66,7 +68,7 @@ def test_ten_to_one_size_ratio_mixture_settles():
     rows = np.repeat(np.arange(P.position.shape[0]), np.diff(C.row_start))
     listed = set(zip(rows.tolist(), C.pair_j[: C.row_start[-1]].astype(int).tolist()))
     assert brute_force_pairs(P.position, P.radius, 0.0) <= listed
-    assert sim.closure()[1] < 1e-2
+    assert sim.closure()[1] < HARD_CLOSURE
     assert sim.energies()["max_overlap_ratio"] < 0.05
 
 
@@ -94,7 +96,7 @@ def test_courant_one_under_one_megapascal(tmp_path):
     for name in ("energy_kinetic_translational", "shear_force_lower", "normal_stress", "closure_residual"):
         assert np.all(np.isfinite(ds[name].values[shear]))
     assert int(ds["escaped_particles"].max()) == 0
-    assert s["shear_closure_relative_to_work"] < 0.2
+    assert s["shear_closure_relative_to_work"] < CLOSURE_COURANT_ONE
     # ... and if its numbers are not to be trusted at this step, the run says so and why
     if (s["shear_closure_relative_to_work"] > 1e-2 or s["servo_p95_deviation"] > 0.02
             or s["servo_max_deviation"] > 0.1):
@@ -122,11 +124,11 @@ def test_column_of_50_spheres_carries_the_weight_above():
     assert c["i"].size == n
     wall = c["j"] >= n
     load_wall = float(np.linalg.norm(c["force_normal"][wall][0]))
-    assert load_wall == pytest.approx(n * m * g, rel=1e-3)
+    assert load_wall == pytest.approx(n * m * g, rel=COLUMN_LOAD)
     for i, j, f in zip(c["i"][~wall], c["j"][~wall], c["force_normal"][~wall]):
         upper = max(i, j)
-        assert np.linalg.norm(f) == pytest.approx((n - upper) * m * g, rel=1e-3)
-    assert np.max(np.abs(sim.state_by_id()["position"][:, :2])) < 1e-12   # it stays a column
+        assert np.linalg.norm(f) == pytest.approx((n - upper) * m * g, rel=COLUMN_LOAD)
+    assert np.max(np.abs(sim.state_by_id()["position"][:, :2])) < POSITION_ROUND_OFF   # it stays a column
 
 
 # ------------------------------------------------------------------ a particle pinched in the opening
@@ -193,8 +195,8 @@ def test_young_modulus_from_one_megapascal_to_one_terapascal(modulus):
         sim.advance(1, record=True)
         c = sim.contacts()
         worst = max(worst, float(c["overlap"].max()) if c["overlap"].size else 0.0)
-    assert worst == pytest.approx(expected.max_overlap, rel=1e-2)
-    assert sim.state_by_id()["velocity"][1, 0] == pytest.approx(v_rel / 2, rel=1e-3)
+    assert worst == pytest.approx(expected.max_overlap, rel=HERTZ_COARSE)
+    assert sim.state_by_id()["velocity"][1, 0] == pytest.approx(v_rel / 2, rel=REBOUND_SPEED)
 
 
 # ------------------------------------------------------------------ a generator that overlaps
@@ -212,8 +214,8 @@ def test_large_initial_overlaps_are_refused_and_moderate_ones_run():
     assert finite_state(sim)
     assert e["elastic_normal"] == 0.0
     # the stored elastic energy became kinetic energy, to the integrator's accuracy at C = 0.2
-    assert e["kinetic_translational"] == pytest.approx(e0, rel=1e-2)
-    assert sim.closure()[1] < 1e-2
+    assert e["kinetic_translational"] == pytest.approx(e0, rel=OVERLAP_RELEASE)
+    assert sim.closure()[1] < HARD_CLOSURE
 
 
 # ------------------------------------------------------------------ a blow-up keeps its file
@@ -254,7 +256,7 @@ velocity = [[60.0, 0.0, 0.0], [-60.0, 0.0, 0.0]]
     # earlier sample): the spheres still move, overlap, and touch in the last frame
     kt, en = ds["energy_kinetic_translational"].values, ds["energy_elastic_normal"].values
     v = ds["velocity"].values[-1]
-    assert kt[-1] == pytest.approx(0.5 * float(np.sum(ds["mass"].values * np.sum(v * v, axis=1))), rel=1e-9)
+    assert kt[-1] == pytest.approx(0.5 * float(np.sum(ds["mass"].values * np.sum(v * v, axis=1))), rel=RECOMPUTED)
     assert en[-1] > 0 and kt[-1] > 0
     assert float(ds["max_overlap_ratio"].values[-1]) > 0.05
     assert int(ds["contact_count"].values[-1]) == 1

@@ -16,7 +16,8 @@ from lab import impact_reference as R
 from dem_core import watchdog as wd
 from dem_core.materials import effective_modulus, hertz_impact, sphere_mass
 from dem_core.scenes import impacts as scenes
-from tolerances import LEDGER_ORDER, ORACLE, RESTITUTION
+from tolerances import (APPROACH_SPEED, COULOMB_CAP, FINEST_PAIR_ORDER, FLOOR, LEDGER_COARSE, LEDGER_ORDER, ORACLE,
+                        REBOUND_COARSE, RESTITUTION, ROUND_OFF, STEPS_SLACK)
 
 SOFT = Material.from_shear_modulus("soft", 2500.0, 1.0e6, 0.25)     # G = 1 MPa
 STEEL = Material.from_shear_modulus("steel", 7800.0, 79e9, 0.28)
@@ -60,8 +61,9 @@ def test_every_ledger_term_and_rebound_converges_at_second_order():
     assert not low, f"below order {LEDGER_ORDER}: {low}"
     # and not only as a fit dominated by the coarse steps: the finest pair is second order too
     # (measured 1.98-2.32; a term whose slip phase spans few steps shows 1.6 there)
-    fine = [(r["case"], r["quantity"], round(r["pairwise"][-1], 3)) for r in ordered if r["pairwise"][-1] < 1.8]
-    assert not fine, f"finest-pair order below 1.8: {fine}"
+    fine = [(r["case"], r["quantity"], round(r["pairwise"][-1], 3)) for r in ordered
+            if r["pairwise"][-1] < FINEST_PAIR_ORDER]
+    assert not fine, f"finest-pair order below {FINEST_PAIR_ORDER}: {fine}"
     # and the errors are small already at C = 0.1 (about 50 steps per contact): ledger terms
     # within 1e-3 of the impact energy (measured: at most 2.7e-4), e_n and e_t within 0.5 %
     # (1.8e-3), the spin R w' within 0.5 % of the incident tangential speed (in the stick case
@@ -71,7 +73,7 @@ def test_every_ledger_term_and_rebound_converges_at_second_order():
         err = r["errors"][0]
         if r["quantity"] == "spin":
             err *= abs(r["reference"]) / (3.9 * math.sin(math.radians(cases[r["case"]].angle)))
-        assert err < (1e-3 if r["quantity"] in R.LEDGER else 5e-3), (r["case"], r["quantity"], err)
+        assert err < (LEDGER_COARSE if r["quantity"] in R.LEDGER else REBOUND_COARSE), (r["case"], r["quantity"], err)
 
 
 def test_reference_conserves_energy_and_knows_its_regimes():
@@ -81,7 +83,7 @@ def test_reference_conserves_energy_and_knows_its_regimes():
         names = [s[0] for s in ref["switches"]]
         if case.name == "gross slip":
             assert ref["slipping_at_touch"] and "sticks" not in names and "reaches_cap" not in names
-            assert abs(ref["tangential_spring_residue"]) < 1e-12 * ref["impact_energy"]
+            assert abs(ref["tangential_spring_residue"]) < ROUND_OFF * ref["impact_energy"]
         if case.name.startswith("stick"):
             assert "reaches_cap" in names
         if case.name == "stick-slip":
@@ -102,13 +104,13 @@ def test_too_few_steps_per_contact_warn_and_auto_resolves_them():
         warnings.simplefilter("error", GrainlabWarning)
         fine = run_to_rebound(wall_impact(STEEL, 20.0, courant="auto", interaction=it))
     assert fine.auto_courant
-    assert fine.run_max_approach_speed == pytest.approx(20.0, rel=1e-2)
+    assert fine.run_max_approach_speed == pytest.approx(20.0, rel=APPROACH_SPEED)
     # measured at every sample: the shortest Hertz contact at the fastest approach, over the dt
     # in use (the impact at 20 m/s: 2.93 us, against about 14 steps at C = 0.2)
     m = sphere_mass(1e-3, STEEL.density)
     tc = hertz_impact(m, 1e-3, effective_modulus(STEEL, scenes.RIGID_WALL), 20.0).contact_time
     assert tc / coarse.dt < 15
-    assert fine.fewest_steps >= wd.MIN_STEPS_PER_CONTACT * (1 - 1e-9)
+    assert fine.fewest_steps >= wd.MIN_STEPS_PER_CONTACT * (1 - STEPS_SLACK)
     assert fine.state_by_id()["velocity"][0, 2] / 20.0 == pytest.approx(0.2, rel=RESTITUTION)
 
 
@@ -152,10 +154,10 @@ material = "rigid"
     ds = open_run(path)
     v = ds["max_approach_speed"].values
     assert ds["max_approach_speed"].attrs["units"] == "m s-1" and ds["steps_per_contact"].attrs["units"] == "1"
-    assert v.max() == pytest.approx(5.0, rel=1e-2)        # the impact, seen by the contact pass
+    assert v.max() == pytest.approx(5.0, rel=APPROACH_SPEED)        # the impact, seen by the contact pass
     k = int(np.argmax(v))
     expected = ds.attrs["contact_time_coefficient"] * v[k] ** -0.2 / ds["time_step"].values[k]
-    assert ds["steps_per_contact"].values[k] == pytest.approx(expected, rel=1e-12)
+    assert ds["steps_per_contact"].values[k] == pytest.approx(expected, rel=ROUND_OFF)
     assert ds["steps_per_contact"].values[k] > ds.attrs["min_steps_per_contact"]
     assert ds.attrs["warnings"] == "[]"
 
@@ -292,7 +294,7 @@ def _check_coulomb_every_step(sim, mu, steps):
                 r_eff = sim.P.radius[i] * sim.P.radius[j] / (sim.P.radius[i] + sim.P.radius[j])
             f_el = 4.0 / 3.0 * e_eff * math.sqrt(r_eff) * c["overlap"][k] ** 1.5
             ft = float(np.linalg.norm(c["force_tangential"][k]))
-            assert ft <= mu * f_el * (1 + 1e-9) + 1e-300, (sim.step, ft, mu * f_el)
+            assert ft <= mu * f_el * (1 + COULOMB_CAP) + FLOOR, (sim.step, ft, mu * f_el)
             worst = max(worst, ft / (mu * f_el)) if f_el > 0 else worst
     return worst
 
@@ -336,7 +338,7 @@ def test_the_papers_dashpot_outside_the_cap_exceeds_coulomb_and_the_default_does
     with pytest.raises(AssertionError):
         _check_coulomb_every_step(outside, 0.2, 400)
     inside = wall_impact(STEEL, 2.0, angle=20.0, courant=0.05, interaction=it)
-    assert _check_coulomb_every_step(inside, 0.2, 400) == pytest.approx(1.0, rel=1e-9)   # it reaches the cap
+    assert _check_coulomb_every_step(inside, 0.2, 400) == pytest.approx(1.0, rel=COULOMB_CAP)   # it reaches the cap
 
 
 # ------------------------------------------------------------------ 6. messages that name the cause

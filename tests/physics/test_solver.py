@@ -8,6 +8,9 @@ import pytest
 from dem_core import Interaction, Material, SceneError, Simulation, SimulationError, box_walls
 from dem_core.scenes.generate import lattice_pack
 from naive import brute_force_pairs
+from tolerances import (CARRIED_OVER, CLOSURE_GAS, CLOSURE_ORDER, CLOSURE_POUR, MOMENTUM, POSITION_ROUND_OFF,
+                        REBUILD_LEDGER, REBUILD_POSITION, ROUND_OFF, SHARES, SPRING_RESIDUE_FLOOR, THREADS_FORCE,
+                        THREADS_LEDGER)
 
 GLASS = Material("glass", 2500.0, 5.0e7, 0.25)
 STEEL = Material("steel", 7800.0, 2.0e11, 0.3)
@@ -63,9 +66,9 @@ def test_history_carried_over_rebuild_equals_no_rebuild():
         b._rebuild()
     sa, sb = a.state_by_id(), b.state_by_id()
     # rebuild order changes the summation order of forces, so compare to round-off growth
-    assert np.allclose(sa["position"], sb["position"], rtol=0, atol=1e-9)
+    assert np.allclose(sa["position"], sb["position"], rtol=0, atol=REBUILD_POSITION)
     ea, eb = a.energies(), b.energies()
-    assert ea["dissipated_sliding_friction"] == pytest.approx(eb["dissipated_sliding_friction"], rel=1e-6)
+    assert ea["dissipated_sliding_friction"] == pytest.approx(eb["dissipated_sliding_friction"], rel=REBUILD_LEDGER)
 
 
 def test_momentum_conserved_without_walls_and_gravity():
@@ -83,7 +86,7 @@ def test_momentum_conserved_without_walls_and_gravity():
     assert most > 0          # collisions did happen
     p1 = (sim.P.mass[:, None] * sim.P.velocity).sum(axis=0)
     scale = (sim.P.mass[:, None] * np.abs(v)).sum()
-    assert np.all(np.abs(p1 - p0) <= 1e-13 * scale)
+    assert np.all(np.abs(p1 - p0) <= MOMENTUM * scale)
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(e=0.5), dict(mu=0.3), dict(mu=0.3, e=0.5, mur=2e-5),
@@ -98,10 +101,10 @@ def test_closure_residual_is_second_order(kw):
         e = sim.energies()
         diss = sum(v for k, v in e.items() if k.startswith("dissipated"))
         residuals.append(abs(residual))
-        assert rel < 3e-3
+        assert rel < CLOSURE_GAS
     if kw:  # the undamped frictionless gas closes to round-off-like levels already
         order = np.log2(residuals[0] / residuals[1])
-        assert order > 1.5, f"closure residual order {order:.2f}"
+        assert order > CLOSURE_ORDER, f"closure residual order {order:.2f}"
 
 
 def test_bad_input_is_named():
@@ -144,8 +147,8 @@ def test_pour_closure_order_command_reports_second_order():
 
     rows = closure_convergence("pour", courants=(0.2, 0.1),
                                overrides=["simulation.duration=0.04", "particles.generate.count=300"])
-    assert rows[1]["order"] > 1.5
-    assert rows[1]["residual_over_dissipation"] < 1e-3
+    assert rows[1]["order"] > CLOSURE_ORDER
+    assert rows[1]["residual_over_dissipation"] < CLOSURE_POUR
 
 
 def test_friction_cannot_be_switched_on_without_a_compiled_law():
@@ -172,11 +175,11 @@ def test_switch_to_coulomb_books_the_spring_energy_and_keeps_the_closure():
     after = new.energies()
     assert after["elastic_tangential"] == 0.0
     assert after["tangential_spring_residue"] == pytest.approx(
-        before["tangential_spring_residue"] + before["elastic_tangential"], rel=1e-12, abs=1e-20)
+        before["tangential_spring_residue"] + before["elastic_tangential"], rel=ROUND_OFF, abs=SPRING_RESIDUE_FLOOR)
     for k in ("kinetic_translational", "elastic_normal", "dissipated_sliding_friction", "work_boundary"):
-        assert after[k] == pytest.approx(before[k], rel=1e-12)
+        assert after[k] == pytest.approx(before[k], rel=ROUND_OFF)
     r_after, _ = new.closure(after)
-    assert r_after == pytest.approx(r_before, rel=1e-9, abs=1e-12 * abs(before["elastic_tangential"]))
+    assert r_after == pytest.approx(r_before, rel=CARRIED_OVER, abs=ROUND_OFF * abs(before["elastic_tangential"]))
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two Numba threads")
@@ -195,18 +198,18 @@ def test_two_threads_equal_one_thread():
         crossed |= bool(two.K.span_hi[0] > two.K.chunk_hi[0])
     assert crossed
     sa, sb = one.state_by_id(), two.state_by_id()
-    assert np.allclose(sa["position"], sb["position"], rtol=0, atol=1e-12)
-    assert np.allclose(sa["force"], sb["force"], rtol=1e-8, atol=1e-12 * np.abs(sa["force"]).max())
+    assert np.allclose(sa["position"], sb["position"], rtol=0, atol=POSITION_ROUND_OFF)
+    assert np.allclose(sa["force"], sb["force"], rtol=THREADS_FORCE, atol=ROUND_OFF * np.abs(sa["force"]).max())
     ea, eb = one.energies(), two.energies()
     assert ea["contacts"] == eb["contacts"] > 0
     for key in ("dissipated_normal_damping", "dissipated_tangential_damping",
                 "dissipated_sliding_friction", "dissipated_rolling_friction", "work_boundary"):
-        assert eb[key] == pytest.approx(ea[key], rel=1e-9), key
+        assert eb[key] == pytest.approx(ea[key], rel=THREADS_LEDGER), key
     for sim, e in ((one, ea), (two, eb)):
         shares = sim.state_by_id()["dissipation"].sum(axis=0)
-        assert shares[0] == pytest.approx(e["dissipated_normal_damping"], rel=1e-9)
-        assert shares[1] == pytest.approx(e["dissipated_tangential_damping"], rel=1e-9)
-        assert shares[2] == pytest.approx(e["dissipated_sliding_friction"], rel=1e-9)
+        assert shares[0] == pytest.approx(e["dissipated_normal_damping"], rel=SHARES)
+        assert shares[1] == pytest.approx(e["dissipated_tangential_damping"], rel=SHARES)
+        assert shares[2] == pytest.approx(e["dissipated_sliding_friction"], rel=SHARES)
 
 
 def test_numba_prefers_openmp_to_tbb_unless_told():

@@ -39,9 +39,9 @@ def test_closed_form_reproduces_published_values(case, material):
         m = sphere_mass(V.T2_RADIUS, mat.density)
         h = hertz_impact(m, V.T2_RADIUS, effective_modulus(mat, impacts.RIGID_WALL), V.T2_SPEED)
     d, f, t = V.PUBLISHED[(case, material)]
-    assert rel(h.max_overlap, d) < 1e-3
-    assert rel(h.max_force, f) < 1e-3
-    assert rel(h.contact_time, t) < 1e-3
+    assert rel(h.max_overlap, d) < tol.PUBLISHED
+    assert rel(h.max_force, f) < tol.PUBLISHED
+    assert rel(h.contact_time, t) < tol.PUBLISHED
 
 
 @pytest.mark.parametrize("material", ["glass", "limestone"])
@@ -97,8 +97,8 @@ def test_oblique_oracle_limits():
     # elastic force, the impulse on the total, which differ by the small e = 0.98 dashpot)
     rb = V.rigid_body_sliding(60.0)
     o60 = V.oblique_oracle(60.0)
-    assert rel(o60["tangential_restitution"], rb["tangential_restitution"]) < 1e-4
-    assert rel(o60["spin"], rb["spin"]) < 1e-4
+    assert rel(o60["tangential_restitution"], rb["tangential_restitution"]) < tol.ORACLE_RIGID
+    assert rel(o60["spin"], rb["spin"]) < tol.ORACLE_RIGID
 
 
 @pytest.mark.parametrize("angle", V.T4_ANGLES)
@@ -138,7 +138,7 @@ def test_sliding_friction_ledger_equals_mu_fn_slip():
     r = V.sliding_friction()
     assert r.slip_distance > 0
     # the sphere stays at its static overlap, so F_n = m g throughout
-    assert r.max_normal_speed < 1e-9 * V.SLIDE_SPEED
+    assert r.max_normal_speed < tol.STATIC_NORMAL_SPEED * V.SLIDE_SPEED
     assert rel(r.booked, r.expected) < tol.SLIDING_LEDGER
     assert rel(r.booked, r.rigid_body) < tol.SLIDING_LEDGER
 

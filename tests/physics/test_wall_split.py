@@ -16,7 +16,7 @@ from dem_core import Interaction, Simulation, Wall
 from dem_core.ledger import WALL_DISSIPATION
 from dem_core.materials import effective_modulus
 from dem_core.scenes.impacts import RIGID_WALL, material
-from tolerances import ROUND_OFF
+from tolerances import CLOSURE_PLATES, FLOOR, MONOTONE_SLACK, ROUND_OFF, WALL_FRICTION_MINDLIN, WALL_FRICTION_PAPER
 from paths import SCENES
 
 RADIUS = 1e-3
@@ -54,12 +54,13 @@ def test_each_plate_books_the_friction_of_its_own_sphere(tangential):
     expected = mass * V0 ** 2 / 7.0 * np.array([1.0, 4.0])
     # the paper's law is Coulomb's kinetic friction exactly; Mindlin's spring stores and
     # returns a little of it (the elastic slip before sliding, a relative 1e-3 here)
-    assert per_wall == pytest.approx(expected, rel=2e-2 if tangential == "mindlin" else 5e-3)
+    within = WALL_FRICTION_MINDLIN if tangential == "mindlin" else WALL_FRICTION_PAPER
+    assert per_wall == pytest.approx(expected, rel=within)
     # no sphere-sphere contact: the walls hold all of every contact term
     for t in WALL_DISSIPATION:
-        assert e[f"wall_{t}"] == pytest.approx(e[t], rel=ROUND_OFF, abs=1e-300)
+        assert e[f"wall_{t}"] == pytest.approx(e[t], rel=ROUND_OFF, abs=FLOOR)
     residual, rel = sim.closure(e)
-    assert rel < 1e-9
+    assert rel < CLOSURE_PLATES
 
 
 def test_spheres_touching_only_each_other_book_nothing_on_walls():
@@ -102,19 +103,19 @@ def test_the_split_reaches_the_dataset_the_balance_and_a_restart(tmp_path):
     for t in split.attrs["terms"].split(", "):
         total = tr[t].values
         assert np.allclose(split[f"{t}_spheres"].values + split[f"{t}_walls"].values, total,
-                           rtol=0, atol=ROUND_OFF * max(1e-300, np.abs(total).max()))
+                           rtol=0, atol=ROUND_OFF * max(FLOOR, np.abs(total).max()))
     # friction and damping only ever dissipate, on every wall
     for t in ("dissipated_normal_damping", FRICTION):
         w = split[f"{t}_wall"].values
-        assert (w >= 0).all() and (np.diff(w, axis=0) >= -1e-18).all()
+        assert (w >= 0).all() and (np.diff(w, axis=0) >= -MONOTONE_SLACK).all()
     assert split[f"{FRICTION}_walls"].values[-1] > 0 and split[f"{FRICTION}_spheres"].values[-1] > 0
     b = energy.balance(path)
     rows = b.table.set_index("name")
     assert rows.loc[f"{FRICTION}:spheres", "change [J]"] + rows.loc[f"{FRICTION}:walls", "change [J]"] == \
-        pytest.approx(rows.loc[FRICTION, "change [J]"], rel=1e-12)
+        pytest.approx(rows.loc[FRICTION, "change [J]"], rel=ROUND_OFF)
     walls = [n for n in rows.index if n.startswith(f"{FRICTION}:wall:")]
     assert sum(rows.loc[n, "change [J]"] for n in walls) == pytest.approx(rows.loc[f"{FRICTION}:walls", "change [J]"],
-                                                                         rel=1e-12)
+                                                                         rel=ROUND_OFF)
     # a checkpoint carries the per-wall ledger
     sim = scene.build()
     friction = WALL_DISSIPATION.index(FRICTION)

@@ -23,7 +23,7 @@ import pytest
 from dem_core import Interaction, Simulation, Wall
 from dem_core.scenes.impacts import material
 from small_runs import jittered_lattice
-from tolerances import ROUND_OFF
+from tolerances import FLOOR, PERMUTATION, ROTATION, ROUND_OFF, TRANSLATION
 
 N = 27
 RADIUS = 1e-3
@@ -55,7 +55,7 @@ def loads(sim):
 
 
 def scale(f):
-    return float(np.abs(f).sum()) + 1e-300
+    return float(np.abs(f).sum()) + FLOOR
 
 
 @pytest.mark.parametrize("tangential", ["mindlin", "coulomb", "coulomb_paper"])
@@ -96,8 +96,8 @@ def test_the_input_order_of_the_spheres_does_not_matter(tangential):
         fa, ta, _ = loads(a)
         fb, tb, _ = loads(b)
         # sphere k of the permuted run is sphere perm[k] of the first
-        assert np.allclose(fb, fa[perm], rtol=0, atol=1e-10 * scale(fa))
-        assert np.allclose(tb, ta[perm], rtol=0, atol=1e-10 * scale(ta))
+        assert np.allclose(fb, fa[perm], rtol=0, atol=PERMUTATION * scale(fa))
+        assert np.allclose(tb, ta[perm], rtol=0, atol=PERMUTATION * scale(ta))
         a.advance(STEPS)
         b.advance(STEPS)
 
@@ -119,16 +119,16 @@ def test_rigid_motions_of_the_whole_state_move_the_forces_with_it(tangential):
     moved = build(pos + shift, radius, vel, spin, tangential=tangential)
     R = rotation(6)
     turned = build(pos @ R.T, radius, vel @ R.T, spin @ R.T, tangential=tangential)
-    assert abs(np.linalg.det(R) - 1.0) < 1e-12
+    assert abs(np.linalg.det(R) - 1.0) < ROUND_OFF
     for _ in range(2):
         f0, t0, _ = loads(ref)
         f1, t1, _ = loads(moved)
         f2, t2, _ = loads(turned)
         # a shift of 0.4 m on spheres of 1 mm costs the overlaps about 1e-13 m of rounding
-        assert np.allclose(f1, f0, rtol=0, atol=1e-6 * scale(f0) / N)
-        assert np.allclose(t1, t0, rtol=0, atol=1e-6 * scale(t0) / N)
-        assert np.allclose(f2, f0 @ R.T, rtol=0, atol=1e-9 * scale(f0) / N)
-        assert np.allclose(t2, t0 @ R.T, rtol=0, atol=1e-9 * scale(t0) / N)
+        assert np.allclose(f1, f0, rtol=0, atol=TRANSLATION * scale(f0) / N)
+        assert np.allclose(t1, t0, rtol=0, atol=TRANSLATION * scale(t0) / N)
+        assert np.allclose(f2, f0 @ R.T, rtol=0, atol=ROTATION * scale(f0) / N)
+        assert np.allclose(t2, t0 @ R.T, rtol=0, atol=ROTATION * scale(t0) / N)
         for s in (ref, moved, turned):
             s.advance(STEPS)
 
@@ -146,8 +146,8 @@ def test_a_pair_swapped_feels_the_opposite_forces():
         fa, ta, _ = loads(a)
         fb, tb, _ = loads(b)
         assert np.abs(fa).max() > 0 and np.abs(ta).max() > 0
-        assert np.allclose(fb[::-1], fa, rtol=0, atol=1e-12 * scale(fa))
-        assert np.allclose(tb[::-1], ta, rtol=0, atol=1e-12 * scale(ta))
+        assert np.allclose(fb[::-1], fa, rtol=0, atol=ROUND_OFF * scale(fa))
+        assert np.allclose(tb[::-1], ta, rtol=0, atol=ROUND_OFF * scale(ta))
         assert np.allclose(fa[0], -fa[1], rtol=0, atol=ROUND_OFF * scale(fa))
         a.advance(STEPS)
         b.advance(STEPS)

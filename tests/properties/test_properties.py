@@ -12,6 +12,8 @@ from dem_core.contact.normal import hertz_energy, hertz_force
 from dem_core.contact.rolling import rolling_projection
 from dem_core.contact.damping import dashpot_interval_factor
 from dem_core.contact.tangential import cap_total_force, coulomb_force, mean_sqrt_r_overlap, mindlin_update
+from tolerances import (ANTIPARALLEL, DASHPOT_MEAN, DROPPED_SPRING, FEW_ULP, FLOOR, MINDLIN_MEAN, QUADRATURE, ROUND_OFF,
+                        SLIP_WORK)
 
 # derandomize: `make test` draws the same examples every run (a failure is reproducible, never
 # a flake); GRAINLAB_HYPOTHESIS_EXAMPLES=5000 explores further
@@ -46,22 +48,22 @@ def test_mindlin_spring_obeys_coulomb_and_books_nonnegative_slip(spring, kt, du,
     trial = [spring[k] - kt * du[k] for k in range(3)]
     new = (fx, fy, fz)
     # the kernel may fuse the multiply-add (one rounding): compare at the scale of its terms
-    scale = 1e-12 * (norm(spring) + kt * norm(du))
+    scale = ROUND_OFF * (norm(spring) + kt * norm(du))
     assert slip >= 0.0
     if sliding:
         # scaled back along the trial force onto the Coulomb circle; the slip work is the
         # step-averaged force (the spring at the start and the limit at the end) times the slip
         # displacement (|trial| - cap) / kt
         assert norm(trial) >= cap - scale
-        assert math.isclose(norm(new), cap, rel_tol=1e-12, abs_tol=1e-300)
+        assert math.isclose(norm(new), cap, rel_tol=ROUND_OFF, abs_tol=FLOOR)
         mean_force = 0.5 * (norm(spring) + cap)
-        assert math.isclose(slip, mean_force * (norm(trial) - cap) / kt, rel_tol=1e-9,
-                            abs_tol=mean_force * scale / kt + 1e-300)
+        assert math.isclose(slip, mean_force * (norm(trial) - cap) / kt, rel_tol=SLIP_WORK,
+                            abs_tol=mean_force * scale / kt + FLOOR)
         if cap > 0:
             assert np.dot(new, trial) >= 0.0
     else:
-        assert np.allclose(new, trial, rtol=0.0, atol=scale + 1e-300) and slip == 0.0
-        assert norm(new) <= cap * (1 + 1e-12)
+        assert np.allclose(new, trial, rtol=0.0, atol=scale + FLOOR) and slip == 0.0
+        assert norm(new) <= cap * (1 + ROUND_OFF)
 
 
 @PROFILE
@@ -70,12 +72,12 @@ def test_coulomb_force_opposes_slip_and_never_exceeds_either_limit(v, ct, cap):
     fx, fy, fz, sliding = coulomb_force(*v, ct, cap)
     f = (fx, fy, fz)
     assert np.dot(f, v) <= 0.0                       # it dissipates, never drives
-    assert norm(f) <= cap * (1 + 1e-12) + 1e-300
-    assert norm(f) <= ct * norm(v) * (1 + 1e-12) + 1e-300
+    assert norm(f) <= cap * (1 + ROUND_OFF) + FLOOR
+    assert norm(f) <= ct * norm(v) * (1 + ROUND_OFF) + FLOOR
     if norm(f) > 0:
         # antiparallel to v
         cosine = np.dot(f, v) / (norm(f) * norm(v))
-        assert cosine < -1 + 1e-9
+        assert cosine < -1 + ANTIPARALLEL
 
 
 @PROFILE
@@ -96,13 +98,13 @@ def test_rotated_spring_lies_in_the_new_tangent_plane_with_its_length(f, n0, tur
     size = np.linalg.norm(f)
     if g == (0.0, 0.0, 0.0):
         # dropped only when the spring is zero or (numerically) along the new normal
-        assert size == 0.0 or np.linalg.norm(np.cross(f, n)) <= 1e-14 * size
+        assert size == 0.0 or np.linalg.norm(np.cross(f, n)) <= DROPPED_SPRING * size
         return
-    assert abs(np.dot(g, n)) <= 1e-12 * size
-    assert math.isclose(np.linalg.norm(g), size, rel_tol=1e-12)
+    assert abs(np.dot(g, n)) <= ROUND_OFF * size
+    assert math.isclose(np.linalg.norm(g), size, rel_tol=ROUND_OFF)
     # a spring already in the plane keeps its direction
     h = rotate_rescale_tangent(*g, *n)
-    assert np.allclose(h, g, rtol=1e-12, atol=1e-12 * size)
+    assert np.allclose(h, g, rtol=ROUND_OFF, atol=ROUND_OFF * size)
 
 
 @PROFILE
@@ -111,13 +113,13 @@ def test_rotated_spring_lies_in_the_new_tangent_plane_with_its_length(f, n0, tur
 def test_rolling_friction_slows_the_spin_without_reversing_it(w, strength, inertia, dt):
     nwx, nwy, nwz, mx, my, mz = rolling_projection(*w, strength, inertia, dt)
     nw = (nwx, nwy, nwz)
-    assert norm(nw) <= norm(w) * (1 + 1e-15)
+    assert norm(nw) <= norm(w) * (1 + FEW_ULP)
     assert np.dot(nw, w) >= 0.0                      # same direction or stopped
     assert np.dot((mx, my, mz), w) <= 0.0            # the torque dissipates
     # the torque never exceeds the strength S (|M| = I |dw| / dt <= S), up to the rounding of
     # the spin difference it is computed from (a few ulp of |w|, times I / dt)
     rounding = 4 * np.finfo(float).eps * norm(w) * inertia / dt
-    assert norm((mx, my, mz)) <= strength * (1 + 1e-12) + rounding
+    assert norm((mx, my, mz)) <= strength * (1 + ROUND_OFF) + rounding
 
 
 @PROFILE
@@ -127,7 +129,7 @@ def test_hertz_energy_is_two_fifths_force_times_overlap(overlap, r_eff, e_eff):
     s = math.sqrt(r_eff * overlap)
     force = hertz_force(overlap, s, e_eff)
     assert force > 0.0
-    assert math.isclose(hertz_energy(overlap, s, e_eff), 0.4 * force * overlap, rel_tol=1e-12)
+    assert math.isclose(hertz_energy(overlap, s, e_eff), 0.4 * force * overlap, rel_tol=ROUND_OFF)
 
 
 def _mean_power(lo, hi, p):
@@ -141,10 +143,10 @@ def _mean_power(lo, hi, p):
         return 0.0
     if a > 0.0:
         # x = a + (b - a) u: the mean over u in [0, 1], well conditioned however short the step
-        val, _ = quad(lambda u: (a + (b - a) * u) ** p, 0.0, 1.0, epsabs=0.0, epsrel=1e-13)
+        val, _ = quad(lambda u: (a + (b - a) * u) ** p, 0.0, 1.0, epsabs=0.0, epsrel=QUADRATURE)
         return val
     # from the touch x = 0: substitute x = b u^2 (the root singularity becomes smooth)
-    val, _ = quad(lambda u: (b * u * u) ** p * 2.0 * b * u, 0.0, 1.0, epsabs=0.0, epsrel=1e-13,
+    val, _ = quad(lambda u: (b * u * u) ** p * 2.0 * b * u, 0.0, 1.0, epsabs=0.0, epsrel=QUADRATURE,
                   limit=200)
     return val / (b - a)
 
@@ -166,7 +168,7 @@ def test_dashpot_interval_factor_is_the_mean_over_the_kick_interval(overlap, rat
         expected = _mean_power(0.0, hi, 0.25) * hi / (2 * half) / overlap ** 0.25
     else:
         expected = _mean_power(overlap - half, hi, 0.25) / overlap ** 0.25
-    assert math.isclose(got, expected, rel_tol=2e-6)
+    assert math.isclose(got, expected, rel_tol=DASHPOT_MEAN)
 
 
 @PROFILE
@@ -174,7 +176,7 @@ def test_dashpot_interval_factor_is_the_mean_over_the_kick_interval(overlap, rat
 def test_mindlin_stiffness_is_the_mean_over_the_step(start, end, r_eff):
     got = mean_sqrt_r_overlap(r_eff, start, end)
     expected = math.sqrt(r_eff) * _mean_power(start, end, 0.5)
-    assert math.isclose(got, expected, rel_tol=3e-6, abs_tol=1e-300)
+    assert math.isclose(got, expected, rel_tol=MINDLIN_MEAN, abs_tol=FLOOR)
 
 
 @PROFILE
@@ -186,8 +188,8 @@ def test_dashpot_inside_the_cap_never_exceeds_coulomb_and_dissipates(spring, das
     dx, dy, dz, limited = cap_total_force(*s, *dashpot, cap)
     applied = np.array((dx, dy, dz))
     total = s + applied
-    assert norm(total) <= cap * (1 + 1e-12) + 1e-300
+    assert norm(total) <= cap * (1 + ROUND_OFF) + FLOOR
     # what the dashpot applies works against the sliding velocity (v_t is along -dashpot)
-    assert np.dot(applied, dashpot) >= -1e-12 * norm(dashpot) * (norm(s) + norm(dashpot))
+    assert np.dot(applied, dashpot) >= -ROUND_OFF * norm(dashpot) * (norm(s) + norm(dashpot))
     if not limited:
         assert tuple(applied) == tuple(dashpot)

@@ -18,7 +18,7 @@ from dem_core import Interaction, Simulation, Wall
 from dem_core.scenes.impacts import material
 from reference_pass import reference_pass
 from small_runs import jittered_lattice
-from tolerances import ROUND_OFF, STEP_MEANS
+from tolerances import FLOOR, ROUND_OFF, STEP_MEANS
 
 N = 27
 RADIUS = 1e-3
@@ -179,7 +179,7 @@ def test_the_compiled_pass_matches_the_reference(case):
     t_scale = float(np.abs(ref["torque"]).max())
     assert t_scale > 0 and close(got["torque"], ref["torque"], t_scale, STEP_MEANS)
     r_scale = float(np.abs(ref["roll"]).max())
-    assert close(got["roll"], ref["roll"], max(r_scale, 1e-300), STEP_MEANS)
+    assert close(got["roll"], ref["roll"], max(r_scale, FLOOR), STEP_MEANS)
     for w, load in enumerate(ref["walls"]):
         row = got["walls"][w]
         assert load["count"] > 0 and row[7] == load["count"]

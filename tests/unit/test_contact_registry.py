@@ -14,6 +14,7 @@ from dem_core import Interaction, Simulation
 from dem_core.contact import tangential as tg
 from dem_core.contact.spec import ContactSpec
 from dem_core.scenes.impacts import RIGID_WALL, floor_wall, material
+from tolerances import CLOSURE_IMPACTS
 
 
 @pytest.fixture
@@ -77,4 +78,4 @@ def test_a_registered_law_runs_through_the_same_pass(twin_law):
     assert ref[-1][2]["dissipated_sliding_friction"] > 0.0
     assert ref[-1][2]["contacts"] == 0 and ref[-1][2]["wall_contacts"] == 0   # all rebounded
     _residual, relative = twin_sim.closure()
-    assert relative < 1e-4
+    assert relative < CLOSURE_IMPACTS

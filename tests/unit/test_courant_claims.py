@@ -3,6 +3,7 @@ it) judged from hand-made curves whose differences are known."""
 import numpy as np
 
 from postprocess.paper import AGREES, COURANT_SAME, DIFFERS, courant_claims, courant_measures
+from tolerances import ROUND_OFF, SMALL_DIFFERENCE
 
 U = np.linspace(0.0, 1.0, 101)
 
@@ -17,12 +18,12 @@ def test_the_measures_are_the_relative_changes_between_the_coarsest_and_finest_c
     m = courant_measures([case("mindlin", 0.1), case("mindlin", 1.0, scale=1.1), case("mindlin", 0.5)])
     x = m["mindlin"]
     assert (x["coarse"], x["fine"]) == (1.0, 0.1)
-    np.testing.assert_allclose(x["peak_change"], 0.1, rtol=1e-12)
-    np.testing.assert_allclose(x["residual_change"], 0.1, rtol=1e-12)
+    np.testing.assert_allclose(x["peak_change"], 0.1, rtol=ROUND_OFF)
+    np.testing.assert_allclose(x["residual_change"], 0.1, rtol=ROUND_OFF)
     # mean |0.1 * 0.6 tanh(8u)| over the grid, relative to the fine peak 0.6 tanh(8)
     want = np.mean(0.06 * np.tanh(8 * U)) / (0.6 * np.tanh(8.0))
-    np.testing.assert_allclose(x["curve_change"], want, rtol=1e-12)
-    np.testing.assert_allclose(x["ev_change"], 0.0001, rtol=1e-9)
+    np.testing.assert_allclose(x["curve_change"], want, rtol=ROUND_OFF)
+    np.testing.assert_allclose(x["ev_change"], 0.0001, rtol=SMALL_DIFFERENCE)
 
 
 def test_mindlin_unmoved_and_coulomb_moved_agree_with_the_paper():

@@ -10,6 +10,7 @@ from dem_core.contact.normal import hertz_energy, hertz_force, hertz_tangent_sti
 from dem_core.contact.rolling import rolling_projection
 from dem_core.contact.tangential import coulomb_force, mindlin_update
 from dem_core.materials import Material, effective_modulus, effective_shear_modulus, hertz_impact
+from tolerances import FINITE_DIFFERENCE, INVERSE, PUBLISHED, ROUND_OFF
 
 
 def test_hertz_force_is_minus_gradient_of_energy():
@@ -18,10 +19,10 @@ def test_hertz_force_is_minus_gradient_of_energy():
         h = overlap * 1e-6
         e = lambda d: hertz_energy(d, math.sqrt(r_eff * d), e_eff)
         numeric = (e(overlap + h) - e(overlap - h)) / (2 * h)
-        assert hertz_force(overlap, math.sqrt(r_eff * overlap), e_eff) == pytest.approx(numeric, rel=1e-8)
+        assert hertz_force(overlap, math.sqrt(r_eff * overlap), e_eff) == pytest.approx(numeric, rel=FINITE_DIFFERENCE)
         f = lambda d: hertz_force(d, math.sqrt(r_eff * d), e_eff)
         stiff = (f(overlap + h) - f(overlap - h)) / (2 * h)
-        assert hertz_tangent_stiffness(math.sqrt(r_eff * overlap), e_eff) == pytest.approx(stiff, rel=1e-8)
+        assert hertz_tangent_stiffness(math.sqrt(r_eff * overlap), e_eff) == pytest.approx(stiff, rel=FINITE_DIFFERENCE)
 
 
 def test_effective_properties_like_and_rigid():
@@ -40,9 +41,9 @@ def test_hertz_impact_matches_chung_ooi_table():
     glass = Material("glass", 2800, 48e9, 0.20)
     m = 2800 * 4 / 3 * math.pi * 0.01 ** 3
     h = hertz_impact(m / 2, 0.005, effective_modulus(glass, glass), 20.0)
-    assert h.max_overlap == pytest.approx(274.1e-6, rel=1e-3)
-    assert h.max_force == pytest.approx(10.70e3, rel=1e-3)
-    assert h.contact_time == pytest.approx(40.34e-6, rel=1e-3)
+    assert h.max_overlap == pytest.approx(274.1e-6, rel=PUBLISHED)
+    assert h.max_force == pytest.approx(10.70e3, rel=PUBLISHED)
+    assert h.contact_time == pytest.approx(40.34e-6, rel=PUBLISHED)
 
 
 def test_restitution_curve_is_monotone_and_invertible():
@@ -51,7 +52,7 @@ def test_restitution_curve_is_monotone_and_invertible():
         e = restitution_from_damping(dn)
         assert 0 < e < prev
         prev = e
-        assert damping_from_restitution(e) == pytest.approx(dn, rel=1e-8)
+        assert damping_from_restitution(e) == pytest.approx(dn, rel=INVERSE)
     assert restitution_from_damping(0.0) == 1.0
     assert damping_from_restitution(1.0) == 0.0
     with pytest.raises(ValueError):
@@ -88,7 +89,7 @@ def test_rotate_rescale_keeps_magnitude_in_new_plane():
         n = rng.normal(size=3)
         n /= np.linalg.norm(n)
         g = np.array(rotate_rescale_tangent(*f, *n))
-        assert abs(g @ n) < 1e-12
+        assert abs(g @ n) < ROUND_OFF
         assert np.linalg.norm(g) == pytest.approx(np.linalg.norm(f))
 
 
@@ -97,6 +98,6 @@ def test_rolling_projection_never_reverses_spin():
     inertia, dt = 1e-6, 1e-3
     nw = np.array(rolling_projection(*w, 1e-3, inertia, dt)[:3])     # small torque: slows
     assert np.dot(nw, w) > 0 and np.linalg.norm(nw) < np.linalg.norm(w)
-    assert np.allclose(np.cross(nw, w), 0, atol=1e-12)
+    assert np.allclose(np.cross(nw, w), 0, atol=ROUND_OFF)
     nw = np.array(rolling_projection(*w, 1.0, inertia, dt)[:3])      # large torque: stops
     assert np.all(nw == 0.0)

@@ -13,6 +13,7 @@ from dem_core.errors import SceneError
 from dem_core.scenes.shear_box import LOWER_WALLS, UPPER_WALLS, ShearBox
 from paths import REPO
 from small_runs import DEMO, SMALL
+from tolerances import POSITION_ROUND_OFF
 
 
 def test_reading_a_box_builds_no_solver():
@@ -29,8 +30,8 @@ def test_the_box_holds_its_sample_and_its_walls():
     box = ShearBox(Scene.from_toml(DEMO, overrides=SMALL))
     n = 400
     assert box.position.shape == (n, 3) and box.radius.shape == (n,)
-    inside = ((box.position - box.radius[:, None] >= -1e-12)
-              & (box.position + box.radius[:, None] <= np.array([box.length, box.width, box.top]) + 1e-12))
+    inside = ((box.position - box.radius[:, None] >= -POSITION_ROUND_OFF)
+              & (box.position + box.radius[:, None] <= np.array([box.length, box.width, box.top]) + POSITION_ROUND_OFF))
     assert inside.all()
     names = [w.name for w in box.walls]
     assert sorted(names) == sorted(UPPER_WALLS + LOWER_WALLS + ("top",))

@@ -12,7 +12,7 @@ import pytest
 from dem_core import Material, SceneError, Simulation
 from dem_core.output import open_run
 from grainlab.cli import main
-from tolerances import ROUND_OFF
+from tolerances import PUBLISHED, ROUND_OFF
 
 # the paper's chrome-steel spheres (section 4.1)
 RADIUS = 0.992e-3
@@ -41,8 +41,8 @@ def pair(**kw):
 def test_paper_rule_is_formula_4_evaluated_literally():
     paper, rayleigh = by_hand()
     # the figures docs/model.md and the README quote: 9.9e-8 s, 0.093 Rayleigh times
-    assert paper == pytest.approx(9.894e-8, rel=1e-3)
-    assert paper / rayleigh == pytest.approx(0.0932, rel=1e-3)
+    assert paper == pytest.approx(9.894e-8, rel=PUBLISHED)
+    assert paper / rayleigh == pytest.approx(0.0932, rel=PUBLISHED)
     sim = pair(time_step_rule="paper", courant=1.0)
     assert sim.paper_time == pytest.approx(paper, rel=ROUND_OFF)
     assert sim.rayleigh_time == pytest.approx(rayleigh, rel=ROUND_OFF)
