@@ -2,15 +2,13 @@
 
 The analysis side reads datasets only. It takes the schema's names from ``dem_core.ledger``
 and ``dem_core.scenes.shear_names`` (two modules without imports; ``dem_core``'s attributes
-load lazily, so neither the solver nor Numba comes with them). ``open_dataset`` and ``frame_contacts`` follow ``dem_core.output.open_run`` and
-``frame_contacts`` (CF contiguous ragged array, ``contact_count(frame)``); a test checks they
-agree.
+load lazily, so neither the solver nor Numba comes with them). ``open_dataset`` is ``dem_core.output.open_run`` (the one reader); ``frame_contacts`` follows
+``dem_core.output.frame_contacts`` (CF contiguous ragged array, ``contact_count(frame)``; lazy
+with dask), and a test checks they agree.
 """
 from __future__ import annotations
 
 import json
-import os
-import weakref
 
 import numpy as np
 
@@ -20,47 +18,14 @@ import numpy as np
 from dem_core import ledger as ledger_names
 from dem_core.scenes import shear_names
 
-#: chunks used to open a file lazily (one frame, 2**16 contacts, 4096 samples per chunk)
-LAZY_CHUNKS = {"time": 4096, "frame": 1, "contact": 65536}
-
-
-_OPEN = weakref.WeakValueDictionary()
-
 
 def open_dataset(data, chunks=None):
-    """An ``xarray.Dataset`` from a Dataset (returned as is) or a path.
+    """An ``xarray.Dataset`` from a Dataset (returned as is) or a path: ``dem_core.output.open_run``,
+    the one reader (numba-free: it checks the file and recovers a killed run; ``chunks="lazy"``
+    reads with dask; a file already open is not opened twice)."""
+    from dem_core.output import open_run
 
-    ``chunks``: ``None`` reads eagerly on access (numpy), ``"lazy"`` uses ``LAZY_CHUNKS``
-    (dask; for files larger than memory), or any xarray ``chunks`` value.
-
-    A file already opened by this function (and still referenced) is not opened a second
-    time: the open Dataset is returned (rechunked if asked). HDF5 can crash when a NetCDF4
-    file holding a variable-length string variable is opened again while it is open
-    (HDFGroup/hdf5#5359, Unidata/netcdf4-python#1444); grainlab files have one (``wall_name``).
-    """
-    import xarray as xr
-
-    if isinstance(data, xr.Dataset):
-        return data
-    if isinstance(data, (str, os.PathLike)):
-        from dem_core.output import dataset_file   # numba-free: checks, and recovers a killed run
-
-        want = None if chunks is None else (dict(LAZY_CHUNKS) if chunks == "lazy" else chunks)
-        key = os.path.realpath(dataset_file(os.fspath(data)))
-        ds = _OPEN.get(key)
-        if ds is not None:
-            # one handle per file: HDF5 can crash when a NetCDF4 file with a variable-length
-            # string variable (``wall_name``) is opened again while it is open
-            if want is not None and not ds.chunks:
-                ds = ds.chunk(want)
-            return ds
-        kw = {"decode_timedelta": False}
-        if want is not None:
-            kw["chunks"] = want
-        ds = xr.open_dataset(key, **kw)
-        _OPEN[key] = ds
-        return ds
-    raise TypeError(f"expected an xarray.Dataset or a path to a grainlab NetCDF file, got {type(data).__name__}")
+    return open_run(data, chunks=chunks)
 
 
 def attr_json(ds, name, default=None):

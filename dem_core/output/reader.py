@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import weakref
 
 import netCDF4
 import numpy as np
@@ -58,17 +59,45 @@ def dataset_file(path) -> str:
     return path
 
 
+#: chunks of a file opened lazily (one frame, 2**16 contacts, 4096 samples per chunk)
+LAZY_CHUNKS = {"time": 4096, "frame": 1, "contact": 65536}
+
+_OPEN = weakref.WeakValueDictionary()
+
+
 def open_run(path, chunks=None):
-    """Open a grainlab dataset as an ``xarray.Dataset`` (lazily, with dask, if ``chunks``),
-    after the checks of ``dataset_file`` (a killed run's parts are recovered)."""
+    """Open a grainlab dataset as an ``xarray.Dataset``, after the checks of ``dataset_file``
+    (a killed run's parts are recovered): the one reader of grainlab datasets (the analysis
+    packages read through it).
+
+    ``path``: a path, or a Dataset (returned as is). ``chunks``: ``None`` reads eagerly on
+    access (numpy), ``"lazy"`` uses ``LAZY_CHUNKS`` (dask; for files larger than memory), or any
+    xarray ``chunks`` value.
+
+    A file already opened here (and still referenced) is not opened a second time: the open
+    Dataset is returned (rechunked if asked). HDF5 can crash when a NetCDF4 file holding a
+    variable-length string variable is opened again while it is open (HDFGroup/hdf5#5359,
+    Unidata/netcdf4-python#1444); grainlab files have one (``wall_name``).
+    """
     import xarray as xr
 
     if isinstance(path, xr.Dataset):
         return path
-    kw = {}
-    if chunks is not None:
-        kw["chunks"] = chunks
-    return xr.open_dataset(dataset_file(path), **kw)
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"expected an xarray.Dataset or a path to a grainlab NetCDF file, got {type(path).__name__}")
+    want = None if chunks is None else (dict(LAZY_CHUNKS) if chunks == "lazy" else chunks)
+    key = os.path.realpath(dataset_file(os.fspath(path)))
+    ds = _OPEN.get(key)
+    if ds is not None:
+        if want is not None and not ds.chunks:
+            ds = ds.chunk(want)
+        return ds
+    kw = {"decode_timedelta": False}
+    if want is not None:
+        kw["chunks"] = want
+    ds = xr.open_dataset(key, **kw)
+    _OPEN[key] = ds
+    return ds
 
 
 def frame_contacts(ds, k: int):
