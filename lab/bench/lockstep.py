@@ -81,6 +81,8 @@ def against(revision, repo, state_file, rounds=5, log=print, **kw) -> dict:
         subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", tree], capture_output=True)
         os.rmdir(work) if os.path.isdir(work) and not os.listdir(work) else None
     res["revision"] = revision
+    head = subprocess.run(["git", "-C", repo, "describe", "--always", "--dirty"], capture_output=True, text=True)
+    res["this_revision"] = head.stdout.strip() or "unknown"
     res["state"] = os.path.basename(state_file)
     res["settings"] = dict(kw, rounds=rounds)
     return res
@@ -90,7 +92,8 @@ def render(res) -> str:
     """The lockstep result as a short table."""
     labels = [k for k in res if isinstance(res[k], dict) and "median" in res[k]]
     lines = [f"lockstep on {res.get('state', '?')} ({res[labels[0]].get('particles', '?')} particles), "
-             f"{res['settings'].get('rounds')} rounds, settings {json.dumps(res['settings'])}",
+             f"{res['settings'].get('rounds')} rounds, settings {json.dumps(res['settings'])}"
+             + (f"; this tree is {res['this_revision']}" if res.get("this_revision") else ""),
              "| tree | median [M particle-steps/s] | rounds |", "|---|---|---|"]
     for label in labels:
         rates = ", ".join(f"{r / 1e6:.3f}" for r in res[label]["rates"])

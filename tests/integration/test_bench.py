@@ -172,21 +172,32 @@ def test_cli_speed_vs_error_calls_the_study(monkeypatch, tmp_path):
     assert args.func(args) == 2
 
 
-def test_lockstep_times_each_tree_every_round_and_gives_the_ratio(tmp_path):
-    """Two trees (here both this checkout) alternate round after round in fresh processes;
-    the ratio is the second tree's median over the first's."""
+def test_lockstep_times_each_tree_every_round_and_gives_the_ratio(monkeypatch):
+    """Two trees alternate round after round (which goes first swaps each round); the ratio is
+    the second tree's median over the first's."""
+    from lab.bench import lockstep
+
+    calls = []
+    rates = {"old": iter([1.0e6, 3.0e6, 2.0e6]), "new": iter([2.0e6, 6.0e6, 4.0e6])}
+
+    def fake(tree, state_file, **kw):
+        calls.append(tree)
+        return {"particles": 120, "rate": next(rates[tree])}
+
+    monkeypatch.setattr(lockstep, "time_tree", fake)
+    res = lockstep.lockstep({"before": "old", "after": "new"}, "s.csv", rounds=3, log=lambda *a: None)
+    assert calls == ["old", "new", "new", "old", "old", "new"]
+    assert res["before"]["median"] == 2.0e6 and res["after"]["median"] == 4.0e6 and res["ratio"] == 2.0
+    res.update(state="s.csv", settings={"rounds": 3}, revision="before", this_revision="abc1234")
+    text = lockstep.render(res)
+    assert "this tree / before: 2.000" in text and "abc1234" in text
+
+
+def test_a_tree_is_timed_in_its_own_process(tmp_path):
+    """One real process of this checkout on a small packing: a positive rate of all its spheres."""
     from lab.bench import lockstep
     from paths import REPO
 
     state = _state_file(tmp_path / "s.csv", n=120)
-    logged = []
-    res = lockstep.lockstep({"before": str(REPO), "after": str(REPO)}, str(state), rounds=2,
-                            log=logged.append, warmup=5, steps=20, repeats=1)
-    assert [len(res[k]["rates"]) for k in ("before", "after")] == [2, 2]
-    assert res["before"]["particles"] == res["after"]["particles"] == 120
-    assert all(r > 0 for k in ("before", "after") for r in res[k]["rates"])
-    assert res["ratio"] == res["after"]["median"] / res["before"]["median"]
-    # the second round starts with the other tree (alternation)
-    assert "before" in logged[0] and "after" in logged[2]
-    res.update(state="s.csv", settings={"rounds": 2}, revision="before")
-    assert "this tree / before" in lockstep.render(res)
+    got = lockstep.time_tree(str(REPO), str(state), warmup=5, steps=20, repeats=1)
+    assert got["particles"] == 120 and got["rate"] > 0
