@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -79,7 +80,7 @@ def against(revision, repo, state_file, rounds=5, log=print, **kw) -> dict:
         res = lockstep({revision: tree, "this tree": repo}, state_file, rounds=rounds, log=log, **kw)
     finally:
         subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", tree], capture_output=True)
-        os.rmdir(work) if os.path.isdir(work) and not os.listdir(work) else None
+        shutil.rmtree(work, ignore_errors=True)
     res["revision"] = revision
     head = subprocess.run(["git", "-C", repo, "describe", "--always", "--dirty"], capture_output=True, text=True)
     res["this_revision"] = head.stdout.strip() or "unknown"

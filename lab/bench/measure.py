@@ -129,8 +129,6 @@ def measure_state(state: dict, configs, protocol: Protocol, log=None) -> dict:
     end_counts = {k: _contact_counts(sims[k]) for k in keys}
     others = other_load(busy0, ours0)
 
-    end_counts = {k: _contact_counts(sims[k]) for k in keys}
-    others = other_load(busy0, ours0)
     # ---------------------------------------------------------------- split
     split = {k: {"advance_step_seconds": [], "passes": {p: [] for p in PASSES}} for k in keys}
     split_error = None

@@ -49,7 +49,7 @@ def test_the_box_holds_its_sample_and_its_walls():
     ("protocol.preparation_courant=0", "protocol.preparation_courant"),
     ("protocol.normal_stress=-1", "protocol.normal_stress"),
 ])
-def test_each_courant_number_is_checked_once_before_anything_runs(override, field):
+def test_a_bad_courant_or_protocol_number_stops_the_box_before_a_solver_is_built(override, field):
     scene = Scene.from_toml(DEMO, overrides=SMALL + override.split("\0"))
     if field is None:
         ShearBox(scene)
