@@ -1,7 +1,8 @@
 """Checkpoints: the full state of a run as plain arrays in original particle ids, and its
 restore into a run of the same particles and walls (the contact model may differ: the history
 slots both models have carry over, the rest start at zero; the spring energy a model switch
-drops is booked as released, like a separating contact's).
+drops is booked as released, like a separating contact's); and the exact state of a run
+(``exact_state``: the solver's own arrays and scalars), whose restore continues it bit for bit.
 """
 from __future__ import annotations
 
@@ -150,3 +151,92 @@ def restore(sim, ck: dict) -> None:
     K.dissipation[0][inv] = ck["particle_dissipation"]
     sim._initial_forces()
     sim.initial = json.loads(ck["initial_energies"]) if "initial_energies" in ck else sim.energies()
+
+
+# ------------------------------------------------------------------ the exact state
+#: the run's Python-side state that the step loop, the watchdog and the samples read
+EXACT_SCALARS = ("step", "_time_base", "_step_base", "dt", "courant", "auto_courant", "time_step_rule",
+                 "min_steps_per_contact", "rebuilds", "wall_seconds", "compile_seconds", "max_approach_speed",
+                 "run_max_approach_speed", "steps_per_contact", "_recent_impacts", "_suspect_ids", "warnings",
+                 "_warned", "initial")
+#: the solver's arrays (the contact record ``rec`` is left out: only a recorded step writes it)
+EXACT_ARRAYS = ("P", "C", "WP", "W", "K")
+
+
+def solver_layout(sim) -> dict:
+    """What an exact state shares with the run it goes into: threads, contact model, sizes."""
+    return {"threads": int(sim.threads), "contact_model": sim.spec.canonical(), "device": getattr(sim, "device", "cpu"),
+            "particles": int(sim.P.position.shape[0]), "walls": int(sim.W.center.shape[0])}
+
+
+def exact_state(sim) -> dict:
+    """The run's state as the solver holds it, for a bit-for-bit continuation: every array of
+    particles (in the solver's cell order), Verlet lists with their history, walls and per-chunk
+    buffers, the contact table, the watchdog's limits and the Python-side scalars (step, time
+    base, dt, the watchdog's memory, the initial energies). ``checkpoint`` holds the physics
+    only; ``restore`` from it renumbers the particles and rebuilds the lists at once, which
+    reorders the force sums: the continuation then starts equal to round-off and drifts apart
+    as round-off does in a granular flow (1.9 % of the peak shear stress within 0.1 mm of
+    shear in the tests' 150-sphere box), where this one continues bit for bit."""
+    getattr(sim, "sync_host", lambda: None)()       # (a run whose lists live on a device)
+    out = {}
+    for group in EXACT_ARRAYS:
+        for name, a in getattr(sim, group)._asdict().items():
+            if name != "rec":
+                out[f"exact_{group}_{name}"] = np.array(a, copy=True)
+    out["exact_table"] = sim.table.copy()
+    out["exact_limits"] = sim.limits.copy()
+    out["exact_scalars"] = json.dumps({k: getattr(sim, k) for k in EXACT_SCALARS}, default=float)
+    out["exact_layout"] = json.dumps(solver_layout(sim))
+    return out
+
+
+def restore_scalars(sim, st: dict) -> None:
+    """The Python-side scalars of ``exact_state`` (time base, dt, watchdog memory...) into ``sim``;
+    the solver seconds add up, the compile seconds of this process are added to the stored ones."""
+    compiled = sim.compile_seconds
+    for k, v in json.loads(st["exact_scalars"]).items():
+        setattr(sim, k, v)
+    sim._recent_impacts = [tuple(x) for x in sim._recent_impacts]
+    sim.compile_seconds += compiled
+    sim.table[...] = st["exact_table"]
+    sim.limits[...] = st["exact_limits"]
+
+
+def restore_exact(sim, st: dict) -> bool:
+    """Put an ``exact_state`` into ``sim``, built for the same scene and contact model with the
+    same threads; returns False, changing nothing, when its layout differs (then only
+    ``restore`` of the ``checkpoint`` applies)."""
+    from .contact.columns import N_REC
+    from .state import Pairs, WallPairs
+
+    if json.loads(st["exact_layout"]) != solver_layout(sim):
+        return False
+    for group in ("P", "W", "K"):
+        for name, a in getattr(sim, group)._asdict().items():
+            if np.shape(st[f"exact_{group}_{name}"]) != a.shape:
+                return False
+    for group in ("P", "W", "K"):
+        for name, a in getattr(sim, group)._asdict().items():
+            a[...] = st[f"exact_{group}_{name}"]       # in place: P.force is a view of K.acc_force
+    for group, kind in (("C", Pairs), ("WP", WallPairs)):
+        fields = {name: np.ascontiguousarray(st[f"exact_{group}_{name}"], dtype=getattr(sim, group)._asdict()[name].dtype)
+                  for name in kind._fields if name != "rec"}
+        rows = fields["pair_j" if group == "C" else "wpair_i"].shape[0]
+        setattr(sim, group, kind(**fields, rec=np.zeros((rows, N_REC))))
+    restore_scalars(sim, st)
+    sim._record_valid = False
+    return True
+
+
+def continue_from(sim, st: dict) -> bool:
+    """Continue a run in ``sim`` from a ``checkpoint`` stored with its ``exact_state``: bit for bit
+    when the layout matches (returns True), else through ``restore`` with the scalars and servo
+    settings of the exact state (returns False: the same state, summed in another order)."""
+    if restore_exact(sim, st):
+        return True
+    restore(sim, st)
+    for name in ("relax", "max_speed"):
+        getattr(sim.W, name)[...] = st[f"exact_W_{name}"]
+    restore_scalars(sim, st)
+    return False

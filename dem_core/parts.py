@@ -8,6 +8,7 @@ A run that writes ``RUN.nc`` keeps, until it ends, a folder ``RUN.nc.parts/``:
     time.bin          the time samples, one fixed-size binary record each, appended
     frame-000007.nc   one frame: the particle state and its contacts
     checkpoint.nc     the consolidated sample of a shear box (group ``checkpoint``)
+    shear_checkpoint.nc  the state at the last shear frame, to resume from (its own group)
     writer.pid        the process writing it
 
 Every part but the time log is written under a temporary name and renamed into place (frames
@@ -33,6 +34,14 @@ from .errors import OutputError
 SUFFIX = ".parts"
 META, ATTRS, TIME_LAYOUT, TIME_LOG, CHECKPOINT, PID, LOCK = (
     "meta.nc", "attrs.json", "time.json", "time.bin", "checkpoint.nc", "writer.pid", "writer.lock")
+
+
+#: the checkpoint groups a dataset may hold, each written as the part ``<group>.nc``
+CHECKPOINT_GROUPS = ("checkpoint", "shear_checkpoint")
+
+
+def checkpoint_part(group: str) -> str:
+    return group + ".nc"
 
 
 def folder(path) -> str:
@@ -136,7 +145,11 @@ class TimeLog:
         rec = np.zeros(1, self.dtype)
         for name in self.dtype.names:
             rec[name] = row.get(name, np.nan)
-        data = memoryview(rec.tobytes())
+        self.extend(rec)
+
+    def extend(self, records) -> None:
+        """Append whole records (a structured array of this log's dtype)."""
+        data = memoryview(np.ascontiguousarray(records, dtype=self.dtype).tobytes())
         try:
             while len(data):
                 n = self.fh.write(data)
@@ -145,7 +158,14 @@ class TimeLog:
                 data = data[n:]
         except OSError as exc:
             raise OutputError(f"cannot write time sample {self.count} to {self.path}: {cause(exc, self.path)}") from exc
-        self.count += 1
+        self.count += len(records)
+
+    def sync(self) -> None:
+        """Flush the records written so far to disk (before a checkpoint that counts them)."""
+        try:
+            os.fsync(self.fh.fileno())
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.path}: {cause(exc, self.path)}") from exc
 
     def close(self):
         try:
@@ -243,10 +263,11 @@ def consolidate(parts: str, final: str, status: str | None = None, remove: bool 
                         elif v.dimensions and v.dimensions[0] == "contact" and count:
                             nc.variables[var][n_contact:n_contact + count] = v[:]
                     n_contact += count
-            ck = os.path.join(parts, CHECKPOINT)
-            if os.path.isfile(ck):
-                with netCDF4.Dataset(ck) as src:
-                    _copy_group(src.groups["checkpoint"], nc.createGroup("checkpoint"))
+            for group in CHECKPOINT_GROUPS:
+                ck = os.path.join(parts, checkpoint_part(group))
+                if os.path.isfile(ck):
+                    with netCDF4.Dataset(ck) as src:
+                        copy_group(src.groups[group], nc.createGroup(group))
             for key, value in attrs.items():
                 nc.setncattr(key, attr_value(value))
             if "phase_names" in attrs and "phase" in nc.variables:
@@ -260,7 +281,8 @@ def consolidate(parts: str, final: str, status: str | None = None, remove: bool 
     return final
 
 
-def _copy_group(src, dst) -> None:
+def copy_group(src, dst) -> None:
+    """Copy a netCDF4 group (dimensions, variables, attributes) into an empty one."""
     for name, dim in src.dimensions.items():
         dst.createDimension(name, len(dim))
     for name, v in src.variables.items():

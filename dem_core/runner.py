@@ -39,7 +39,7 @@ def _check_stop() -> None:
 
 def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None, frames=0,
               phase="run", stop=None, extra=None, progress=True, desc=None, max_duration=None,
-              on_sample=None):
+              on_sample=None, loop=None):
     """Advance ``sim`` by ``duration`` [s] (or ``steps``) or until ``stop(sim)`` is true.
 
     sample_every : steps between time samples (default: 1/500 of the phase); with
@@ -48,34 +48,44 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
     frames : number of frames (snapshots with contacts) spread over the phase
     stop : callable checked at every sample; with it, ``max_duration`` [s] bounds the phase
     extra : callable(sim) -> dict of extra time series for the writer
+    loop : a dict in which the phase keeps its schedule (steps, end time, sample spacing, steps
+        done, frames still due), updated after every sample (``on_sample`` sees it current);
+        a schedule saved from it (plain JSON) carries that phase on where it was, to the step
     A phase given as a duration ends at that simulated time whatever dt does on the way.
     Returns the number of steps taken.
     """
-    dt = sim.dt
-    t_end = None
-    if steps is None:
-        span = duration if duration is not None else max_duration
-        if span is None:
-            raise ValueError("run_phase needs duration, steps or max_duration")
-        t_end = sim.time + float(span)
-        steps = max(1, int(round(span / dt)))
-    steps = int(steps)
-    if sample_every is None:
-        sample_every = max(1, steps // 500)
-    sample_every = max(1, int(sample_every))
-    # the phase measured in the unit it is given in: steps, or simulated time
-    span = steps if t_end is None else t_end - sim.time
-    every = sample_every if t_end is None else sample_every * dt
-    n_samples = math.ceil(steps / sample_every)
-    frame_at = set()
-    if frames:
-        frame_at = {min(n_samples - 1, round((k + 1) * n_samples / frames) - 1) for k in range(int(frames))}
-    bar = tqdm(total=steps, desc=desc or phase, unit="step", unit_scale=True, dynamic_ncols=True,
+    if loop and "done" in loop:                # carry on a phase from its saved schedule
+        steps, t_end, sample_every, every, n_samples, start, done = (
+            loop[k] for k in ("steps", "t_end", "sample_every", "every", "n_samples", "start", "done"))
+        frame_at = set(loop["frame_at"])
+    else:
+        dt = sim.dt
+        t_end = None
+        if steps is None:
+            span = duration if duration is not None else max_duration
+            if span is None:
+                raise ValueError("run_phase needs duration, steps or max_duration")
+            t_end = sim.time + float(span)
+            steps = max(1, int(round(span / dt)))
+        steps = int(steps)
+        if sample_every is None:
+            sample_every = max(1, steps // 500)
+        sample_every = max(1, int(sample_every))
+        # the sample spacing in the unit the phase is given in: steps, or simulated time
+        every = sample_every if t_end is None else sample_every * dt
+        n_samples = math.ceil(steps / sample_every)
+        frame_at = set()
+        if frames:
+            frame_at = {min(n_samples - 1, round((k + 1) * n_samples / frames) - 1) for k in range(int(frames))}
+        done = 0
+        start = sim.time
+    if loop is not None:
+        loop.update(steps=steps, t_end=t_end, sample_every=sample_every, every=every, n_samples=n_samples,
+                    start=start, done=done, frame_at=sorted(frame_at))
+    bar = tqdm(total=steps, initial=done, desc=desc or phase, unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, file=sys.stderr, mininterval=0.5)
-    done = 0
     k = 0
     last_post = 0.0
-    start = sim.time
     from .errors import SimulationError as _SimErr
 
     def left():
@@ -114,6 +124,8 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                 writer.sample(phase, ex)
                 if record:
                     writer.frame(phase)
+            if loop is not None:
+                loop.update(done=done, frame_at=sorted(frame_at))
             if on_sample is not None:
                 on_sample(sim, ex)
             _check_stop()

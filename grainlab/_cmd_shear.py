@@ -5,10 +5,11 @@ import os
 import sys
 
 
-def run_scene_file(path, output, overrides=(), threads=None, progress=True, from_checkpoint=None):
+def run_scene_file(path, output, overrides=(), threads=None, progress=True, from_checkpoint=None, resume=False):
     """Run a scene file of any kind; shear-box scenes run their whole protocol.
 
     ``from_checkpoint``: a shear-box dataset whose prepared sample seeds this run.
+    ``resume``: carry on the shear run in ``output`` from its last shear checkpoint.
     """
     from dem_core import Scene, SceneError, run
     from dem_core.protocols.shear_run import run_shear_test
@@ -16,13 +17,13 @@ def run_scene_file(path, output, overrides=(), threads=None, progress=True, from
     scene = Scene.from_toml(path, overrides=overrides)
     if scene.kind == "shear_box":
         return run_shear_test(scene, output, progress=progress, threads=threads,
-                              from_checkpoint=from_checkpoint)
-    if from_checkpoint is not None:
-        raise SceneError("--from works with shear-box scenes only")
+                              from_checkpoint=from_checkpoint, resume=resume)
+    if from_checkpoint is not None or resume:
+        raise SceneError(f"{'--from' if from_checkpoint is not None else '--resume'} works with shear-box scenes only")
     return run(scene, output, progress=progress, threads=threads)
 
 
-def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, from_checkpoint=None):
+def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, from_checkpoint=None, resume=False):
     """``run_scene_file`` for a command: returns (exit status, summary), errors printed.
 
     2: invalid scene; 3: the run stopped (watchdog, error); 130: Ctrl-C. The dataset written
@@ -33,7 +34,7 @@ def run_for_cli(prog, path, output, overrides=(), threads=None, progress=True, f
 
     try:
         return 0, run_scene_file(path, output, overrides=overrides, threads=threads, progress=progress,
-                                 from_checkpoint=from_checkpoint)
+                                 from_checkpoint=from_checkpoint, resume=resume)
     except SceneError as exc:
         if getattr(exc, "during_run", False):      # raised by a phase of a run already going
             print(f"{prog}: stopped: {exc}\n(the dataset written so far is in {output})", file=sys.stderr)

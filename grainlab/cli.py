@@ -16,7 +16,7 @@ def cmd_run(args):
         print(f"grainlab run: no scene file or preset named {args.scene!r}", file=sys.stderr)
         return 2
     rc, _ = run_for_cli("grainlab run", path, args.output, overrides=args.set, threads=args.threads,
-                        progress=not args.quiet, from_checkpoint=args.from_checkpoint)
+                        progress=not args.quiet, from_checkpoint=args.from_checkpoint, resume=args.resume)
     return rc
 
 
@@ -51,6 +51,10 @@ def main(argv=None):
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="DATASET",
                    help="shear-box scenes: start shearing from the sample prepared in DATASET")
+    p.add_argument("--resume", action="store_true",
+                   help="shear-box scenes: carry on the run in -o OUTPUT from its last shear frame (the "
+                        "same scene and --set values; a complete run is only reported, a dataset with no "
+                        "shear checkpoint is run from the beginning)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("verify", help="run the particle-level benchmark suite (Chung & Ooi 2011) and print a table")

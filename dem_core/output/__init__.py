@@ -12,7 +12,8 @@ with ``sample_dimension = "contact"``; ``frame_contacts(ds, k)`` slices frame k.
 
 The one schema and the one reader of grainlab datasets, in three modules: ``schema`` (every
 variable's dimensions, units, long name and type), ``writer`` (``RunWriter``) and ``reader``
-(``dataset_file``, ``open_run``, ``frame_contacts``, the checkpoint group). Import from here.
+(``dataset_file``, ``open_run``, ``frame_contacts``, the checkpoint groups). Import from here.
+``resume`` (``seed_parts``) reopens a stopped run's dataset for the run to carry on.
 """
 from .reader import (HDF5_SIGNATURE, attr_list, dataset_file, frame_contacts, open_run, read_checkpoint,
                      write_checkpoint)

@@ -112,14 +112,14 @@ def attr_list(ds, name):
 
 
 # ---------------------------------------------------------------------- checkpoints
-def write_checkpoint(nc, ck: dict, **attrs):
-    """Store a checkpoint (``checkpoint.checkpoint``) in the group ``checkpoint`` of an open
-    netCDF4 dataset (or a path, opened for appending)."""
+def write_checkpoint(nc, ck: dict, *, group="checkpoint", **attrs):
+    """Store a checkpoint (``checkpoint.checkpoint``) in the group ``group`` (default
+    ``checkpoint``) of an open netCDF4 dataset (or a path, opened for appending)."""
     own = isinstance(nc, (str, os.PathLike))
     fresh = own and not (os.path.exists(nc) and os.path.getsize(nc) > 0)     # (an empty placeholder too)
     ds = netCDF4.Dataset(os.fspath(nc), "w" if fresh else "a") if own else nc
     try:
-        g = ds.createGroup("checkpoint")
+        g = ds.createGroup(group)
         for name, value in ck.items():
             if isinstance(value, np.ndarray):
                 dims = []
@@ -139,20 +139,21 @@ def write_checkpoint(nc, ck: dict, **attrs):
             ds.close()
 
 
-def read_checkpoint(path) -> dict:
-    """The checkpoint stored in a dataset (raises ``SceneError`` if it has none)."""
+def read_checkpoint(path, group="checkpoint") -> dict:
+    """The checkpoint stored in a dataset (group ``group``; raises ``SceneError`` if it has none)."""
     from ..errors import SceneError
 
     path = os.fspath(path)
-    ck = os.path.join(parts.folder(path), parts.CHECKPOINT)
+    ck = os.path.join(parts.folder(path), parts.checkpoint_part(group))
     if not os.path.exists(path) and os.path.isfile(ck):
         path = ck                     # a run still going (or killed) after its checkpoint
     else:
         path = dataset_file(path)
     with netCDF4.Dataset(path, "r") as ds:
-        if "checkpoint" not in ds.groups:
-            raise SceneError(f"{path}: the dataset holds no checkpoint (was the run completed past consolidation?)")
-        g = ds.groups["checkpoint"]
+        if group not in ds.groups:
+            what = "checkpoint (was the run completed past consolidation?)" if group == "checkpoint" else f"group {group!r}"
+            raise SceneError(f"{path}: the dataset holds no {what}")
+        g = ds.groups[group]
         out = {name: np.array(v[...]) for name, v in g.variables.items()}
         for k in g.ncattrs():
             out[k] = g.getncattr(k)

@@ -304,10 +304,18 @@ class RunWriter:
         self.n_frame += 1
         self.n_contact += count
 
-    def write_checkpoint(self, ck: dict, **attrs) -> None:
-        """Store a checkpoint (``checkpoint.checkpoint``): the group ``checkpoint`` of the dataset."""
-        parts.atomic(os.path.join(self.parts, parts.CHECKPOINT),
-                     lambda tmp: write_checkpoint(tmp, ck, **attrs), sync=True)
+    def write_checkpoint(self, ck: dict, *, group="checkpoint", **attrs) -> None:
+        """Store a checkpoint (``checkpoint.checkpoint``): the group ``group`` of the dataset
+        (``parts.CHECKPOINT_GROUPS``), replacing the one stored before."""
+        parts.atomic(os.path.join(self.parts, parts.checkpoint_part(group)),
+                     lambda tmp: write_checkpoint(tmp, ck, group=group, **attrs), sync=True)
+
+    def drop_checkpoint(self, group: str) -> None:
+        """Leave the checkpoint group ``group`` out of the dataset."""
+        try:
+            os.remove(os.path.join(self.parts, parts.checkpoint_part(group)))
+        except FileNotFoundError:
+            pass
 
     def set_attrs(self, **attrs):
         for k, val in attrs.items():

@@ -1,7 +1,8 @@
 """One whole shear run into a dataset (``run_shear_test``): the phases of
 ``shear_test.ShearTest`` in order, the consolidated sample stored as a checkpoint in the dataset
 (group ``checkpoint``, with its preparation key) and the restart from such a checkpoint, the
-run's status when it stops (complete, interrupted, failed in which phase), and its summary.
+shear checkpoint at every shear frame and the resume from it (``shear_resume``), the run's
+status when it stops (complete, interrupted, failed in which phase), and its summary.
 """
 from __future__ import annotations
 
@@ -43,24 +44,37 @@ def shear_attrs(test: ShearTest) -> dict:
 
 
 
-def run_shear_test(scene, output, *, progress=True, threads=None, log=print, from_checkpoint=None):
+def run_shear_test(scene, output, *, progress=True, threads=None, log=print, from_checkpoint=None, resume=False):
     """Prepare, consolidate and shear; write ``output``; return the summary dict.
 
     The consolidated state is stored in the dataset (group ``checkpoint``, with the
     preparation key). ``from_checkpoint`` names a dataset holding one: preparation is then
     skipped and the run starts at shearing from that sample (its key must match this scene's).
+    ``resume``: if ``output`` holds a shear checkpoint of this scene (``shear_resume``), carry
+    its run on from there, keeping what it wrote before; a complete run is only reported; with
+    nothing to resume the run starts from the beginning.
     """
     from ..api import describe
     from ..checks import output_file
     from ..output import read_checkpoint
     from ..checkpoint import checkpoint, restore
+    from .shear_resume import GROUP, ShearCheckpoints, resume_point, settings_hash, shear_settings
 
     t_start = _time.perf_counter()
     output_file(output, inputs=[scene.source, from_checkpoint])     # before the compile
-    ck = read_checkpoint(from_checkpoint) if from_checkpoint is not None else None
-    test = ShearTest.from_scene(scene, threads=threads, log=log)
-    box, sim = test.box, test.sim
+    point = None
+    if resume:
+        point, why = resume_point(scene, output)
+        if point == "complete":
+            log(f"{output}: its run is complete; nothing to resume")
+            return why
+        if point is None:
+            log(f"nothing to resume ({why}): the run starts from the beginning")
+    ck = read_checkpoint(from_checkpoint) if from_checkpoint is not None and point is None else None
+    test = ShearTest.from_scene(scene, threads=threads, log=log, build=point is None)
+    box, sim = test.box, (test.sim if point is None else point.start(test))
     key = preparation_key(scene)
+    settings = shear_settings(scene)
     log(describe(sim))
     log(f"shear box {box.length * 1e3:.4g} x {box.width * 1e3:.4g} mm, shear plane at "
         f"{box.lower_height * 1e3:.4g} mm, {sim.P.position.shape[0]} spheres (mean d = "
@@ -70,12 +84,17 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
             raise SceneError(f"{from_checkpoint}: its sample was prepared with other settings "
                              f"(key {ck.get('preparation_key')} vs this scene's {key}); a checkpoint "
                              "seeds only runs that differ in shear-phase settings")
+    if point is not None:
+        point.set_aside()
     writer = RunWriter(output, sim, scene_toml=scene.text_with_overrides(), title=scene.title,
                        extra_time=SHEAR_TIME, phase_names=PHASES, contacts=scene.data["output"]["contacts"])
     status = "complete"
+    clock = {"wall": t_start}
     try:
         writer.set_attrs(**shear_attrs(test), preparation_key=key)
-        if ck is None:
+        if point is not None:
+            point.seed(writer, test, clock, log=log)
+        elif ck is None:
             writer.sample("deposition", test.extra(sim))
             writer.frame("deposition")
             test.deposit(writer, progress)
@@ -98,15 +117,17 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
                 f"{test.results['porosity']:.4f}")
             writer.sample("consolidation", test.extra(sim))
             writer.frame("consolidation")
-        writer.set_attrs(**shear_attrs(test))
-        t_shear = _time.perf_counter()
-        test.shear(writer, progress)
-        test.results["shear_seconds"] = _time.perf_counter() - t_shear
+        writer.set_attrs(**shear_attrs(test), shear_settings=json.dumps(settings),
+                         shear_settings_hash=settings_hash(settings))
+        clock["shear"] = _time.perf_counter()
+        test.shear(writer, progress, on_sample=ShearCheckpoints(writer, test, key, settings, clock),
+                   resume=point is not None)
+        test.results["shear_seconds"] = _time.perf_counter() - clock["shear"] + clock.get("shear_before", 0.0)
         # the summary goes into the dataset before it is closed (one consolidation, no rewrite)
         summary = dict(test.results)
         writer.set_attrs(**shear_attrs(test))
         summary.update(analyse(writer.time_series()))
-        summary["wall_seconds"] = _time.perf_counter() - t_start
+        summary["wall_seconds"] = _time.perf_counter() - clock["wall"]
         sim = test.sim
         summary["solver_seconds"] = sim.wall_seconds
         summary["compile_seconds"] = sim.compile_seconds
@@ -114,6 +135,7 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
         summary["tangential_model"] = sim.requested_tangential
         summary["warnings"] = accuracy_warnings(summary, sim) + list(sim.warnings)
         writer.set_attrs(summary=json.dumps(summary))
+        writer.drop_checkpoint(GROUP)                   # a complete run has nothing to resume
     except KeyboardInterrupt as exc:
         status = f"{getattr(exc, 'verb', 'interrupted')} at step {test.sim.step} (phase {test.phase})"
         raise

@@ -29,25 +29,45 @@ class ShearTest:
     tangential model and time step), the box's gauges and the phases. ``results`` collects the
     sample's measured numbers (H0, porosity, coordination, the shear speed...)."""
 
-    def __init__(self, box: ShearBox, threads=None, log=print):
+    #: what the test keeps from one sample to the next (with ``_prev``): ``protocol_state``
+    STATE = ("H0", "shear_speed", "u", "phase", "results", "cap0", "x0", "shear_start", "shear_run", "shear_loop")
+
+    def __init__(self, box: ShearBox, threads=None, log=print, build=True):
         from ..solver import Simulation
 
         self.box = box
         self.log = log
         self.protocol = box.protocol
         self._simulation_args = dict(box.simulation_args, threads=box.threads if threads is None else threads)
-        self.sim = Simulation(position=box.position, tangential=box.prep_tangential, **self._simulation_args)
+        self.sim = (Simulation(position=box.position, tangential=box.prep_tangential, **self._simulation_args)
+                    if build else None)
         self.H0 = None
         self.shear_speed = None
         self.u = 0.0
         self.phase = "deposition"
         self.results = {}
         self._prev = None
+        self.cap0 = self.x0 = self.shear_start = self.shear_run = None
+        self.shear_loop = {}
 
     @classmethod
-    def from_scene(cls, scene, threads=None, log=print) -> "ShearTest":
-        """Read and check the box of ``scene``, then build its solver."""
-        return cls(ShearBox(scene), threads=threads, log=log)
+    def from_scene(cls, scene, threads=None, log=print, build=True) -> "ShearTest":
+        """Read and check the box of ``scene``, then build its solver (unless not ``build``)."""
+        return cls(ShearBox(scene), threads=threads, log=log, build=build)
+
+    def protocol_state(self) -> dict:
+        """The protocol's state between two samples, as plain JSON values: the sample height H0,
+        the shear speed, the displacement u and its reference x0, the cap's height at shear start,
+        the energies at shear start, the results so far, the last (time, x-momentum) of the
+        momentum rate, the shear phase's arguments and its schedule (steps done, frames due)."""
+        out = {k: getattr(self, k) for k in self.STATE}
+        out["prev"] = None if self._prev is None else list(self._prev)
+        return out
+
+    def load_protocol_state(self, state: dict) -> None:
+        for k in self.STATE:
+            setattr(self, k, state[k])
+        self._prev = None if state["prev"] is None else tuple(state["prev"])
 
     # ---------------------------------------------------------------- measurements
     def wall_x(self, name):
@@ -219,7 +239,25 @@ class ShearTest:
                              contact_model=new.spec.canonical(), tangential_model=tangential)
         self.log(f"tangential model for shearing: {tangential} (prepared with {old.requested_tangential})")
 
-    def shear(self, writer=None, progress=True):
+    def shear(self, writer=None, progress=True, on_sample=None, resume=False):
+        """The shear phase; ``on_sample(sim, extra)`` after every sample. ``resume``: carry on a
+        shear phase whose state was restored (``load_protocol_state`` and the simulation's)."""
+        if not resume:
+            self._start_shear(writer)
+        sim, box, run = self.sim, self, self.shear_run
+        old_extra = self.extra
+
+        def extra(s):
+            box.u = float(s.W.center[s.wall_index["upper_left"], 0]) - box.x0
+            return old_extra(s)
+
+        run_phase(sim, writer, steps=None if sim.auto_courant else run["steps"], duration=run["duration"],
+                  sample_every=run["sample_every"], frames=run["frames"], phase="shear",
+                  extra=extra, progress=progress, desc="shear", on_sample=on_sample, loop=self.shear_loop)
+        for name in UPPER_WALLS:
+            sim.fix_wall(name)
+
+    def _start_shear(self, writer):
         if self.H0 is None:
             raise RuntimeError("shear() needs a consolidated sample")
         self.switch_model(self.box.shear_tangential, writer)
@@ -258,18 +296,8 @@ class ShearTest:
         duration = self.box.target_displacement / v
         # enough steps to reach the target (rounding down would stop one step short of it)
         steps = max(1, int(np.ceil(duration / sim.dt * (1.0 - 1e-12))))
-        n_samples = int(pr["shear_samples"])
-        box = self
+        self.shear_run = {"steps": steps, "duration": duration, "sample_every": max(1, steps // int(pr["shear_samples"])),
+                          "frames": int(pr["frames"])}
+        self.shear_loop = {}
         self.log(f"shearing at {v * 1e3:.4g} mm/s (inertial number {inertial:.2e}) to u = "
                  f"{self.box.target_displacement * 1e3:.3g} mm: {steps} steps of {sim.time_step_text()}")
-        old_extra = self.extra
-
-        def extra(s):
-            box.u = float(s.W.center[s.wall_index["upper_left"], 0]) - box.x0
-            return old_extra(s)
-
-        run_phase(sim, writer, steps=None if sim.auto_courant else steps, duration=duration,
-                  sample_every=max(1, steps // n_samples), frames=int(pr["frames"]), phase="shear",
-                  extra=extra, progress=progress, desc="shear")
-        for name in UPPER_WALLS:
-            sim.fix_wall(name)

@@ -28,8 +28,9 @@ Failure is contained, a rerun resumes
     whose first case failed are marked failed with that reason (they need its checkpoint).
     Running the same sweep again skips every case whose file is complete (dataset attribute
     ``run_status == "complete"``) *and* was written for the same scene settings (the scene
-    stored in the file equals the case's scene), and redoes the rest; ``force=True`` redoes
-    everything.
+    stored in the file equals the case's scene), and redoes the rest, a case stopped while it
+    sheared carrying on from its last shear frame (``dem_core.protocols.shear_resume``);
+    ``force=True`` redoes everything from the beginning.
 
 File names are derived from the varied values only (``friction-0.1``, ``tangential-coulomb__
 courant-1.0``): stable across reruns, independent of the order of the cases, and restricted
@@ -133,7 +134,7 @@ def run_sweep(plan: Plan, outdir, *, client=None, scheduler=None, workers=None, 
             print(f"sweep: {len(todo)} case(s) to run of {len(plan.cases)} on {slots} worker slot(s) "
                   f"({client.scheduler.address}); manifest {man.path}", file=out, flush=True)
         _execute(plan, outdir, client, todo, man, runner, int(threads_per_case),
-                 _Progress(man, slots, out, interval, progress), wait, warm_up_workers=warm_up)
+                 _Progress(man, slots, out, interval, progress), wait, warm_up_workers=warm_up, resume=not force)
     finally:
         man.data["finished"] = _iso(_time.time())
         man.data["wall_seconds"] = _time.time() - t_start

@@ -101,7 +101,7 @@ class _Progress:
             self.last_line, self.last_time = state, now
 
 
-def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_up_workers=True):
+def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_up_workers=True, resume=True):
     token = uuid.uuid4().hex[:8]
     topic = f"{EVENT_TOPIC}-{token}"
     events = queue.Queue()
@@ -125,7 +125,8 @@ def _execute(plan, outdir, client, todo, man, runner, threads, prog, wait, warm_
             seed = os.path.join(outdir, plan.case(c.seed).output)
         spec = {"name": c.name, "scene": plan.scene, "overrides": c.overrides,
                 "output": os.path.join(outdir, c.output), "from_checkpoint": seed,
-                "threads": threads, "log": os.path.join(outdir, c.name + ".log"), "topic": topic or EVENT_TOPIC}
+                "threads": threads, "log": os.path.join(outdir, c.name + ".log"), "topic": topic or EVENT_TOPIC,
+                "resume": resume}
         rec = man.by_name[c.name]
         man.update(c.name, status="pending", error=None, attempts=rec["attempts"] + 1, reused=False)
         fut = client.submit(runner, spec, key=f"grainlab-sweep-{c.name}-{token}", pure=False, retries=0)

@@ -35,9 +35,11 @@ def _worker_address():
 
 def run_case(spec: dict) -> dict:
     """Run one case (a Dask task); never raises for a failing run: the result says how it ended.
+    A case whose dataset holds a shear checkpoint of the same scene resumes from it.
 
     ``spec``: ``name``, ``scene`` (file), ``overrides``, ``output`` (absolute path),
-    ``from_checkpoint`` (a dataset or None), ``threads``, ``log`` (a log file or None).
+    ``from_checkpoint`` (a dataset or None), ``threads``, ``log`` (a log file or None), ``resume``
+    (default True: a dataset holding a shear checkpoint of the case's scene is carried on).
     """
     threads = int(spec.get("threads", 1))
     os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
@@ -59,13 +61,17 @@ def run_case(spec: dict) -> dict:
     result = {"name": spec["name"], "started": started, "process": host, "worker": _worker_address()}
     try:
         from dem_core.scene import Scene
+        from dem_core.protocols.shear_resume import can_resume
         from dem_core.protocols.shear_run import run_shear_test
 
         log(f"case {spec['name']}: {spec['scene']} --set {' '.join(spec['overrides'])}"
             + (f" --from {spec['from_checkpoint']}" if spec.get("from_checkpoint") else ""))
         scene = Scene.from_toml(spec["scene"], overrides=spec["overrides"])
+        # a case interrupted while shearing carries on from its shear checkpoint (one written
+        # for other settings is run again from the beginning)
         summary = run_shear_test(scene, spec["output"], progress=False, threads=threads, log=log,
-                                 from_checkpoint=spec.get("from_checkpoint"))
+                                 from_checkpoint=spec.get("from_checkpoint"),
+                                 resume=spec.get("resume", True) and can_resume(scene, spec["output"]))
         result.update(status="complete", error=None, summary=_clean(summary))
     except Exception as exc:  # noqa: BLE001 - contained: the sweep records it and goes on
         tb = traceback.format_exc()
