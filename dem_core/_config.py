@@ -14,7 +14,8 @@ one factory would collide). Numba invalidates a cached function only when *its o
 file changes, not when a kernel it calls (and inlines) changes in another file, so a stale
 cache could silently run old physics. grainlab therefore keeps its cache in a directory keyed by
 a hash of every ``dem_core`` source file that uses Numba (and of the Numba version): any edit of
-a kernel module starts a fresh cache; editing the drivers (scenes, output, sweeps) does not.
+a kernel module starts a fresh cache; editing the drivers (scenes, output, sweeps) does not, nor
+does editing ``dem_core/cuda`` (its kernels are never cached and no CPU kernel calls them).
 The directory is ``$GRAINLAB_CACHE_DIR`` or ``~/.cache/grainlab`` (``$XDG_CACHE_HOME``); a
 ``NUMBA_CACHE_DIR`` set by the user is respected as it is. ``GRAINLAB_NO_CACHE=1`` disables
 caching.
@@ -31,6 +32,8 @@ def _source_hash() -> str:
     here = os.path.dirname(os.path.abspath(__file__))
     h = hashlib.sha256()
     for root, _dirs, files in sorted(os.walk(here)):
+        if os.path.relpath(root, here).split(os.sep)[0] == "cuda":
+            continue                   # the GPU kernels call the CPU's, never the other way
         for name in sorted(files):
             if name.endswith(".py"):
                 path = os.path.join(root, name)

@@ -40,6 +40,7 @@ def checkpoint(sim) -> dict:
     it can be restored into a run of the same scene even if the contact model differs (shared
     slots carry over, the rest start at zero).
     """
+    sim.sync_host()
     P, C, WP, W = sim.P, sim.C, sim.WP, sim.W
     order = np.argsort(P.pid)
     n = P.position.shape[0]
@@ -80,6 +81,7 @@ def checkpoint(sim) -> dict:
 
 def restore(sim, ck: dict) -> None:
     """Put a checkpoint's state into ``sim`` (a run of the same particles and walls)."""
+    sim.sync_host()
     P, W = sim.P, sim.W
     n = P.position.shape[0]
     if ck["position"].shape != (n, 3):
@@ -224,6 +226,8 @@ def restore_exact(sim, st: dict) -> bool:
                   for name in kind._fields if name != "rec"}
         rows = fields["pair_j" if group == "C" else "wpair_i"].shape[0]
         setattr(sim, group, kind(**fields, rec=np.zeros((rows, N_REC))))
+    if getattr(sim, "_cuda", None) is not None:
+        sim._cuda.host_changed()                     # the device takes the host's lists
     restore_scalars(sim, st)
     sim._record_valid = False
     return True

@@ -39,6 +39,14 @@ def grid_for(position, cell_size, max_cells):
                 lo[k] = v
             if v > hi[k]:
                 hi[k] = v
+    size, dims = grid_size(lo, hi, cell_size, max_cells)
+    return lo, size, dims
+
+
+@njit(**LEAF)
+def grid_size(lo, hi, cell_size, max_cells):
+    """Cell size and dimensions of a grid over the box [lo, hi] (``grid_for``): the cell size
+    grows until the grid has at most ``max_cells`` cells."""
     size = cell_size
     dims = np.empty(3, np.int64)
     # counted in floats: a tiny cell in a large box would overflow int64
@@ -51,7 +59,7 @@ def grid_for(position, cell_size, max_cells):
         size *= max(1.25, (total / max_cells) ** (1.0 / 3.0))
     for k in range(3):
         dims[k] = int((hi[k] - lo[k]) / size) + 1
-    return lo, size, dims
+    return size, dims
 
 
 @njit(**LEAF)

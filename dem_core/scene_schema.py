@@ -24,7 +24,7 @@ COURANT = "courant"     # a number, or "auto" (the time-step rule of dem_core.wa
 SCHEMA = {
     "scene": {"title": str, "description": str, "preset": str, "kind": str},
     "simulation": {"duration": NUM, "courant": COURANT, "time_step_rule": str, "dt": NUM, "gravity": VEC3,
-                   "threads": "threads",
+                   "threads": "threads", "device": str,
                    "skin": NUM, "seed": int, "min_steps_per_contact": NUM, "max_courant": NUM},
     "output": {"samples": int, "sample_interval": NUM, "frames": int, "contacts": bool},
     "model": {"tangential": str, "ledger": bool, "particle_energy": bool, "coulomb_limit": str},
@@ -59,7 +59,8 @@ ARRAYS = ("materials", "interactions", "walls")
 SHEAR_TABLES = ("shear_box", "sample", "protocol")
 
 DEFAULTS = {
-    "simulation": {"courant": DEFAULT_COURANT, "gravity": [0.0, 0.0, -9.81], "threads": "auto", "seed": 0},
+    "simulation": {"courant": DEFAULT_COURANT, "gravity": [0.0, 0.0, -9.81], "threads": "auto", "seed": 0,
+                   "device": "cpu"},
     "output": {"samples": 500, "frames": 10, "contacts": True},
     "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True, "coulomb_limit": "total"},
     "watchdog": {"max_overlap_ratio": 0.25},

@@ -37,10 +37,10 @@ from .stepper import STATUS_OK, STATUS_REBUILD, _wall_loads, build_stepper
 from .threads import available_cores, choose_threads  # noqa: F401 - available_cores is API
 from .time_step import TimeStepping
 from .views import contact_list
-from .walls import MOTION_MODES
+from .wall_controls import WallControls
 
 
-class Simulation(TimeStepping):
+class Simulation(TimeStepping, WallControls):
     """The state of one DEM run: particles, walls, contacts and the energy ledger.
 
     Build one from a ``Scene`` (``Scene.build()``) or directly:
@@ -49,6 +49,8 @@ class Simulation(TimeStepping):
     ``materials``; ``materials`` lists every material (particles' and walls'), ``walls`` a list
     of ``Wall``, ``interactions`` a list of ``Interaction``. ``tangential`` is "mindlin",
     "coulomb" (regularised), "coulomb_paper" (the paper's) or "none" (``contact.tangential``). Time step: ``dt`` [s] or ``courant`` C (dt = C min T_R).
+    ``device``: "cpu" (the Numba step loop) or "cuda" (``dem_core.cuda``: the same step on a GPU,
+    or on Numba's CUDA simulator with NUMBA_ENABLE_CUDASIM=1).
     """
 
     def __init__(self, *, position, radius, particle_material, materials, walls=(),
@@ -58,8 +60,9 @@ class Simulation(TimeStepping):
                  max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
                  coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
                  energy_warning=None, max_initial_overlap=None, check_state=True,
-                 time_step_rule="rayleigh"):
+                 time_step_rule="rayleigh", device="cpu"):
         from .contact.params import build_table
+        from .cuda import check_device
 
         position, radius, vel, spn = inputs.read_particles(position, radius, velocity, spin, check_state,
                                                            max_initial_overlap)
@@ -71,7 +74,9 @@ class Simulation(TimeStepping):
         inputs.check_walls_and_interactions(self.walls, self.interactions, self.materials, index,
                                             float(radius.max()))
         self.table = build_table(self.materials, self.interactions)
-        choice = choose_threads(threads, n)
+        self.device = check_device(device)
+        # on a GPU the host only launches kernels and converts lists: one thread
+        choice = choose_threads(1 if device == "cuda" else threads, n)
         threads = choice.threads
         self.threads_requested = choice.requested
         self.threads_reason = choice.reason
@@ -151,6 +156,10 @@ class Simulation(TimeStepping):
         self._check_initial_overlaps()
         self._advance(0, False, True, False, self.dt, self.gravity, self.skin, self.limits,
                       self.table, self.P, self.C, self.WP, self.W, self.K)
+        if self.device == "cuda":
+            from .cuda.backend import CudaBackend
+
+            self._cuda = CudaBackend(self)
         self.compile_seconds = _time.perf_counter() - t0
 
     def _init_watchdog(self) -> None:
@@ -193,9 +202,20 @@ class Simulation(TimeStepping):
 
     def _rebuild(self):
         """Rebuild the Verlet lists (``neighbors.rebuild_lists``)."""
+        self.sync_host()
         self.C, self.WP = nb.rebuild_lists(self.P, self.C, self.WP, self.W, self.K, self.skin, self.spec)
         self.rebuilds += 1
         self._record_valid = False
+        if self._cuda is not None:
+            self._cuda.host_changed()
+
+    _cuda = None          # the CudaBackend of a run on device "cuda"
+
+    def sync_host(self) -> None:
+        """Bring the contact lists (``C``, ``WP``) from the device when a GPU run holds them
+        there (particles, walls and the ledger are on the host after every ``advance``)."""
+        if self._cuda is not None:
+            self._cuda.pairs_to_host()
 
     def refresh(self) -> None:
         """Recompute forces, energies and the contact record of the current state without a step
@@ -204,6 +224,9 @@ class Simulation(TimeStepping):
         self._initial_forces()
 
     def _initial_forces(self):
+        self.sync_host()
+        if self._cuda is not None:
+            self._cuda.host_changed()
         P, C, WP, W, K = self.P, self.C, self.WP, self.W, self.K
         self._contact_pass(P, C, WP, W, K, self.table, 0.0, True, True)
         if K.chunk_lo.shape[0] > 1:
@@ -272,6 +295,16 @@ class Simulation(TimeStepping):
         resume = False
         self._record_valid = False
         t0 = _time.perf_counter()
+        if self._cuda is not None:
+            from .cuda.loop import advance as device_advance
+
+            status, done = device_advance(self._cuda, remaining, record)
+            self.step += done
+            remaining = 0 if status == STATUS_OK else remaining - done
+            if status != STATUS_OK:
+                self.wall_seconds += _time.perf_counter() - t0
+                self.sync_host()
+                wd.raise_stop(self, status)
         while remaining > 0:
             status, done = self._advance(remaining, resume, True, record, self.dt, self.gravity,
                                          self.skin, self.limits, self.table, self.P, self.C,
@@ -346,38 +379,3 @@ class Simulation(TimeStepping):
         force_normal and force_tangential (3) [N] (force on i), contact point [m], the sliding
         flag and the contact's elastic energies (``views.contact_list``)."""
         return contact_list(self)
-
-    # ------------------------------------------------------------------ walls
-    def set_wall_velocity(self, name: str, velocity) -> None:
-        """Make a wall move at a prescribed velocity [m/s] from the next step on."""
-        w = self._wall(name)
-        self.W.mode[w] = MOTION_MODES["velocity"]
-        self.W.velocity[w] = _c(velocity)
-
-    def fix_wall(self, name: str) -> None:
-        w = self._wall(name)
-        self.W.mode[w] = MOTION_MODES["fixed"]
-        self.W.velocity[w] = 0.0
-
-    def set_wall_servo(self, name: str, target_force: float, relax=None, max_speed=None,
-                       in_plane_velocity=None) -> None:
-        """Servo a wall along its normal to hold ``target_force`` [N] (compressive load).
-
-        ``in_plane_velocity`` [m/s] is a prescribed velocity added to the servo motion (its
-        component along the normal is removed).
-        """
-        w = self._wall(name)
-        self.W.mode[w] = MOTION_MODES["servo"]
-        v = np.zeros(3) if in_plane_velocity is None else _c(in_plane_velocity)
-        self.W.base_velocity[w] = v - np.dot(v, self.W.normal[w]) * self.W.normal[w]
-        self.W.target[w] = float(target_force)
-        if relax is not None:
-            self.W.relax[w] = float(relax)
-        if max_speed is not None:
-            self.W.max_speed[w] = float(max_speed)
-
-    def _wall(self, name):
-        try:
-            return self.wall_index[name]
-        except KeyError:
-            raise SceneError(f"no wall named {name!r}; walls: {list(self.wall_index)}") from None

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 from numba import njit
 
-from ._config import KERNEL
+from ._config import KERNEL, LEAF
 from .contact.columns import D_I, D_J, D_MAX_OVERLAP, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC
 from .contact.model import build_contact_pass
 from .contact.spec import ContactSpec
@@ -115,14 +115,22 @@ def build_stepper(spec: ContactSpec):
 
 @njit(**KERNEL)
 def _wall_loads(W, acc_wall, dt):
+    """Sum the chunks' wall loads; boundary work and impulse of [n, n+1] (``wall_loads``)."""
+    wall_loads(acc_wall, dt, W.velocity, W.force, W.force_normal, W.force_tangential, W.stiffness,
+               W.contacts, W.elastic_load, W.work, W.impulse, W.dissipation)
+
+
+@njit(**LEAF)
+def wall_loads(acc_wall, dt, velocity, force, force_normal, force_tangential, stiffness, contacts,
+               elastic_load, work_done, impulse, dissipation):
     """Sum the chunks' wall loads; boundary work and impulse of [n, n+1] by the trapezoid rule.
 
     The velocity-Verlet kicks change the particles' momentum by exactly the trapezoid of the
     forces, so the summed wall impulses equal the change of total momentum (minus gravity) to
-    round-off.
+    round-off. One definition for both backends: the CUDA step calls it on one device thread.
     """
     n_chunks = acc_wall.shape[0]
-    for w in range(W.center.shape[0]):
+    for w in range(force.shape[0]):
         k_sum = 0.0
         n_c = 0.0
         for k in range(3):
@@ -131,25 +139,25 @@ def _wall_loads(W, acc_wall, dt):
             for c in range(n_chunks):
                 fn += acc_wall[c, w, W_FN + k]
                 ft += acc_wall[c, w, W_FT + k]
-            W.force_normal[w, k] = fn
-            W.force_tangential[w, k] = ft
+            force_normal[w, k] = fn
+            force_tangential[w, k] = ft
         f_el = 0.0
         for c in range(n_chunks):
             k_sum += acc_wall[c, w, W_K]
             n_c += acc_wall[c, w, W_NC]
             f_el += acc_wall[c, w, W_FEL]
-        W.stiffness[w] = k_sum
-        W.contacts[w] = n_c
-        W.elastic_load[w] = f_el
+        stiffness[w] = k_sum
+        contacts[w] = n_c
+        elastic_load[w] = f_el
         work = 0.0
         for k in range(3):
-            f_new = W.force_normal[w, k] + W.force_tangential[w, k]
-            work += 0.5 * (W.force[w, k] + f_new) * W.velocity[w, k] * dt
-            W.impulse[w, k] += 0.5 * (W.force[w, k] + f_new) * dt
-            W.force[w, k] = f_new
-        W.work[w] += work
-        for k in range(W.dissipation.shape[1]):
+            f_new = force_normal[w, k] + force_tangential[w, k]
+            work += 0.5 * (force[w, k] + f_new) * velocity[w, k] * dt
+            impulse[w, k] += 0.5 * (force[w, k] + f_new) * dt
+            force[w, k] = f_new
+        work_done[w] += work
+        for k in range(dissipation.shape[1]):
             d = 0.0
             for c in range(n_chunks):
                 d += acc_wall[c, w, W_DISS + k]
-            W.dissipation[w, k] += d
+            dissipation[w, k] += d

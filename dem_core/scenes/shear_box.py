@@ -226,7 +226,7 @@ class ShearBox:
             courant=self.protocol["preparation_courant"], gravity=sim_t["gravity"], skin=sim_t.get("skin"),
             max_overlap_ratio=watch["max_overlap_ratio"], max_speed=watch.get("max_speed"),
             max_energy_growth=watch.get("max_energy_growth"), energy_warning=watch.get("energy_warning"),
-            max_courant=sim_t.get("max_courant"),
+            max_courant=sim_t.get("max_courant"), device=sim_t.get("device", "cpu"),
             min_steps_per_contact=self.protocol["preparation_min_steps_per_contact"], domain=(lo, hi))
 
 
