@@ -22,7 +22,9 @@ def health(sim, e=None) -> dict:
 def describe(sim) -> str:
     return (f"{sim.P.position.shape[0]} particles, {len(sim.walls)} walls; "
             f"dt = {sim.dt:.4e} s (C = {sim.courant:.3g} x Rayleigh time {sim.rayleigh_time:.4e} s); "
-            f"model: {sim.spec.canonical()}; threads {sim.threads}; compile {sim.compile_seconds:.1f} s")
+            f"model: {sim.spec.canonical()}; "
+            + (f"device cuda: {sim._cuda.device_name}" if getattr(sim, "_cuda", None) is not None
+               else f"threads {sim.threads}") + f"; compile {sim.compile_seconds:.1f} s")
 
 
 def run(scene, output, *, progress=True, threads=None, log=print):

@@ -200,6 +200,7 @@ class Scene:
 
     # --------------------------------------------------------------- build
     def build(self, threads=None):
+        from .cuda import scene_device
         from .solver import Simulation
 
         sim_t = self.data["simulation"]
@@ -218,7 +219,7 @@ class Scene:
                           time_step_rule=sim_t.get("time_step_rule", "rayleigh"),
                           gravity=sim_t["gravity"], skin=sim_t.get("skin"),
                           threads=threads if threads is not None else sim_t["threads"],
-                          device=sim_t.get("device", "cpu"),
+                          device=scene_device(sim_t),
                           max_overlap_ratio=wd["max_overlap_ratio"], max_speed=wd.get("max_speed"),
                           max_energy_growth=wd.get("max_energy_growth"),
                           energy_warning=wd.get("energy_warning"),

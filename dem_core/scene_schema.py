@@ -59,8 +59,7 @@ ARRAYS = ("materials", "interactions", "walls")
 SHEAR_TABLES = ("shear_box", "sample", "protocol")
 
 DEFAULTS = {
-    "simulation": {"courant": DEFAULT_COURANT, "gravity": [0.0, 0.0, -9.81], "threads": "auto", "seed": 0,
-                   "device": "cpu"},
+    "simulation": {"courant": DEFAULT_COURANT, "gravity": [0.0, 0.0, -9.81], "threads": "auto", "seed": 0},
     "output": {"samples": 500, "frames": 10, "contacts": True},
     "model": {"tangential": "mindlin", "ledger": True, "particle_energy": True, "coulomb_limit": "total"},
     "watchdog": {"max_overlap_ratio": 0.25},

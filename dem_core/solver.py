@@ -50,7 +50,8 @@ class Simulation(TimeStepping, WallControls):
     of ``Wall``, ``interactions`` a list of ``Interaction``. ``tangential`` is "mindlin",
     "coulomb" (regularised), "coulomb_paper" (the paper's) or "none" (``contact.tangential``). Time step: ``dt`` [s] or ``courant`` C (dt = C min T_R).
     ``device``: "cpu" (the Numba step loop) or "cuda" (``dem_core.cuda``: the same step on a GPU,
-    or on Numba's CUDA simulator with NUMBA_ENABLE_CUDASIM=1).
+    or on Numba's CUDA simulator with NUMBA_ENABLE_CUDASIM=1); None takes $GRAINLAB_DEVICE, else
+    "cpu".
     """
 
     def __init__(self, *, position, radius, particle_material, materials, walls=(),
@@ -60,7 +61,7 @@ class Simulation(TimeStepping, WallControls):
                  max_energy_growth=None, potential_reference=(0.0, 0.0, 0.0), domain=None,
                  coulomb_limit="total", min_steps_per_contact=None, max_courant=None,
                  energy_warning=None, max_initial_overlap=None, check_state=True,
-                 time_step_rule="rayleigh", device="cpu"):
+                 time_step_rule="rayleigh", device=None):
         from .contact.params import build_table
         from .cuda import check_device
 
@@ -76,7 +77,7 @@ class Simulation(TimeStepping, WallControls):
         self.table = build_table(self.materials, self.interactions)
         self.device = check_device(device)
         # on a GPU the host only launches kernels and converts lists: one thread
-        choice = choose_threads(1 if device == "cuda" else threads, n)
+        choice = choose_threads(1 if self.device == "cuda" else threads, n)
         threads = choice.threads
         self.threads_requested = choice.requested
         self.threads_reason = choice.reason

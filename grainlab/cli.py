@@ -77,9 +77,36 @@ def main(argv=None):
             continue
         mod.register(sub)
 
+    for name in DEVICE_COMMANDS:
+        if name in sub.choices:
+            sub.choices[name].add_argument(
+                "--device", choices=("cpu", "cuda"), default=None,
+                help="where the step loop runs: cpu (default) or cuda (an NVIDIA GPU; needs "
+                     "pip install \"grainlab[cuda]\"; NUMBA_ENABLE_CUDASIM=1 runs it on Numba's "
+                     "CUDA simulator); overrides simulation.device of the scenes")
+
     args = parser.parse_args(argv)
     _show_warnings_plainly()
     return run_command(args)
+
+
+#: the commands that build simulations, and so take --device
+DEVICE_COMMANDS = ("run", "verify", "demo", "bench", "sweep")
+
+
+def _use_device(args) -> None:
+    """``--device``: the process default of every simulation this command builds (and of its
+    worker processes), checked before anything runs."""
+    import os
+
+    device = getattr(args, "device", None)
+    if device is None:
+        return
+    if device == "cuda":
+        from dem_core.cuda import require_cuda
+
+        require_cuda()
+    os.environ["GRAINLAB_DEVICE"] = device
 
 
 def run_command(args) -> int:
@@ -105,6 +132,7 @@ def run_command(args) -> int:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)
                 if signal.getsignal(sig) is not signal.SIG_IGN}
     try:
+        _use_device(args)
         return args.func(args)
     except SceneError as exc:
         if getattr(exc, "during_run", False):      # raised by a phase of a run already going

@@ -155,3 +155,10 @@ RESIDUAL_STRESS = 0.02  # residual shear stress (the mean over the curve's tail)
 GRADING = 5e-3          # a diameter read off the sample's grading curve vs the table it was drawn from
 GRADING_RATIO = 1e-2    # Cu = D60 / D10 of the sample vs the table's (two such diameters)
 GRADING_PERCENT = 1.0   # absolute [% passing]: the sample's mass grading vs the table
+
+# ---------------------------------------------------------------- the CUDA path (simulator)
+# The CUDA path against the CPU path on the same state: the same leaf arithmetic, with the sums
+# of the ledger, the samples and the wall loads in another order (and the simulator's kernel
+# bodies interpreted, without fused multiply-adds), so they agree to round-off amplified by a
+# few tens of steps of a granular flow (measured: 1e-14 after 40 steps of a 200-sphere pour)
+CUDA_AGREEMENT = 1e-9   # relative: energies, closure residual, Chung & Ooi measurements

@@ -15,12 +15,24 @@ DEVICES = ("cpu", "cuda")
 
 
 def check_device(device) -> str:
-    """The name of a device (``DEVICES``), or a SceneError naming the field."""
+    """The name of a device (``DEVICES``), or a SceneError naming the field. None is the
+    process default: ``$GRAINLAB_DEVICE`` (what ``--device`` on the command line sets), else
+    "cpu"."""
     from ..errors import SceneError
 
+    if device is None:
+        device = os.environ.get("GRAINLAB_DEVICE") or "cpu"
+        if device not in DEVICES:
+            raise SceneError(f"GRAINLAB_DEVICE = {device!r}: expected one of {DEVICES}")
     if device not in DEVICES:
         raise SceneError(f"simulation.device = {device!r}: expected one of {DEVICES}")
     return device
+
+
+def scene_device(simulation_table: dict):
+    """The device of a scene's run: ``$GRAINLAB_DEVICE`` (set by ``--device``) over the scene's
+    ``simulation.device``; None (the CPU) when neither says."""
+    return os.environ.get("GRAINLAB_DEVICE") or simulation_table.get("device")
 
 
 def simulator() -> bool:

@@ -51,6 +51,9 @@ class CudaBackend:
 
     def __init__(self, sim):
         self.cuda = cuda = require_cuda()
+        from . import device_name
+
+        self.device_name = device_name()
         self.sim = sim
         P, W = sim.P, sim.W
         self.n = n = P.position.shape[0]
@@ -88,7 +91,7 @@ class CudaBackend:
         nacc = max(1, nw * N_WALLACC)
         self.wmid = cuda.to_device(np.zeros(((self.grid + SUM_ROWS - 1) // SUM_ROWS, nacc)))
         self.acc_wall = cuda.to_device(np.zeros((1, max(nw, 1), N_WALLACC)))
-        self.acc_flat = self.acc_wall.reshape(1, nacc)
+        self.acc_flat = self.acc_wall.reshape(1, max(nw, 1) * N_WALLACC)
         self.pairs_on_device = False         # the device tables hold the latest contacts
         self.pairs_on_host = True            # sim.C / sim.WP hold them
         self.rebuilds = 0
@@ -151,6 +154,7 @@ class CudaBackend:
         need = int(counts.max()) if n else 0
         if need > self.cap:
             self._alloc_rows(int(math.ceil(1.25 * need)))
+            self.grows += 1
         m = int(C.row_start[-1])
         rows = np.repeat(np.arange(n), counts)
         col = np.arange(m) - C.row_start[rows]
@@ -258,6 +262,7 @@ class CudaBackend:
             if self._overflow() == 0:
                 break
             ccap = int(ccap * 2)
+            self.grows += 1
         while True:
             self._set_overflow(0.0)
             old, new = self.rows, self.spare

@@ -106,6 +106,8 @@ class RunWriter:
             "threads_requested": getattr(sim, "threads_requested", str(sim.threads)),
             "threads_reason": getattr(sim, "threads_reason", ""),
             "threading_layer": sim.threading_layer,
+            "device": getattr(sim, "device", "cpu"),
+            "device_name": sim._cuda.device_name if getattr(sim, "_cuda", None) is not None else "cpu",
             "gravity": sim.gravity,
             "normal_force_clamp": "total normal force (elastic + damping) clamped at >= 0",
             "scene_toml": scene_toml,

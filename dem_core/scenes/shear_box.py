@@ -219,6 +219,8 @@ class ShearBox:
         lo = [-self.rim_width - 2 * rmax, -2 * rmax, -2 * rmax]
         hi = [self.length + self.rim_width + 2 * rmax, self.width + 2 * rmax, self.top + 2 * rmax]
         self.threads = sim_t["threads"]
+        from ..cuda import scene_device
+
         self.simulation_args = dict(
             radius=self.radius, particle_material=self.particle_material, materials=self.materials,
             walls=self.walls, interactions=its, ledger=model["ledger"],
@@ -226,7 +228,7 @@ class ShearBox:
             courant=self.protocol["preparation_courant"], gravity=sim_t["gravity"], skin=sim_t.get("skin"),
             max_overlap_ratio=watch["max_overlap_ratio"], max_speed=watch.get("max_speed"),
             max_energy_growth=watch.get("max_energy_growth"), energy_warning=watch.get("energy_warning"),
-            max_courant=sim_t.get("max_courant"), device=sim_t.get("device", "cpu"),
+            max_courant=sim_t.get("max_courant"), device=scene_device(sim_t),
             min_steps_per_contact=self.protocol["preparation_min_steps_per_contact"], domain=(lo, hi))
 
 
