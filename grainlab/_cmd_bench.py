@@ -252,6 +252,20 @@ def cmd_against(args):
     return 0
 
 
+def cmd_device(args):
+    """``--device cuda``: the device against the CPU path of this commit (``lab.bench.device``)."""
+    from lab.bench import device
+
+    tiled = [] if args.no_tiled else list(args.tiled or [100_000, 1_000_000])
+    ledgers = [m for m in args.ledger if m in ("on", "off")] or ["on", "off"]
+    quick = dict(warmup=20, steps=50, repeats=3) if args.quick else dict(warmup=50, steps=args.steps // 2 or 1,
+                                                                        repeats=min(args.repeats, 5))
+    print("grainlab bench --device cuda: particle-steps per second on the device and on this CPU")
+    device.run(states=args.state, tiled=tiled, ledgers=ledgers, out_dir=args.out or "reports/bench", **quick)
+    print(f"written to {args.out or 'reports/bench'}/cuda.md and cuda.json")
+    return 0
+
+
 def cmd_bench(args):
     from lab.bench import BenchOptions, Protocol, run_benchmark
 
@@ -263,6 +277,8 @@ def cmd_bench(args):
         return cmd_peer(args)
     if args.against:
         return cmd_against(args)
+    if getattr(args, "device", None) == "cuda":
+        return cmd_device(args)
 
     for mode in args.ledger:
         if mode not in ("on", "off", "on-nopp"):

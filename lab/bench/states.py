@@ -160,7 +160,7 @@ def settle_state(state: dict, steps: int) -> dict:
                 spin=np.ascontiguousarray(d["spin"]), settled=int(steps))
 
 
-def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
+def build_simulation(state: dict, threads: int = 1, ledger: str = "on", device: str = "cpu"):
     """The benchmark's ``Simulation`` of a state (the scene of ``config``; see the package docstring)."""
     from dem_core import Interaction, Material, Simulation, box_walls
 
@@ -173,7 +173,7 @@ def build_simulation(state: dict, threads: int = 1, ledger: str = "on"):
                       walls=box_walls([0.0, 0.0, 0.0], state["box"], "steel_wall"),
                       interactions=[Interaction(friction=FRICTION, restitution=RESTITUTION)],
                       tangential="mindlin", dt=DT, gravity=GRAVITY, threads=threads,
-                      ledger=led, particle_energy=per_particle)
+                      ledger=led, particle_energy=per_particle, device=device)
 
 
 def _set_threads(sim):
