@@ -142,13 +142,17 @@ def test_the_watchdog_stops_a_device_run_at_the_step_and_particles_of_the_cpu(mo
 
 def test_chung_and_ooi_tests_1_to_4_pass_on_the_cuda_path(monkeypatch):
     """The four particle-level benchmarks of ``grainlab verify`` (Hertz two spheres and sphere on
-    wall, restitution, an oblique impact with friction) through the CUDA path: every row passes
-    with the CPU path's tolerances and measures what the CPU path measures."""
+    wall, restitution, an oblique impact with friction) and its sliding- and rolling-friction
+    ledger cases through the CUDA path: every row passes with the CPU path's tolerances and
+    measures what the CPU path measures."""
     from lab.verification.common import T3_SPEED
     from lab.verification.impacts import hertz_sphere_wall, hertz_two_spheres, oblique_impact, restitution
+    from lab.verification.ledger import rolling_friction, sliding_friction
 
     cases = [lambda: hertz_two_spheres("glass", 0.2), lambda: hertz_sphere_wall("al_alloy", 0.2),
-             lambda: restitution("al_oxide", 0.6, T3_SPEED, 0.2), lambda: oblique_impact(30.0, 0.2)]
+             lambda: restitution("al_oxide", 0.6, T3_SPEED, 0.2), lambda: oblique_impact(30.0, 0.2),
+             # the ledger's closed forms: sliding friction mu F_n s, rolling friction's stop time
+             lambda: sliding_friction(0.2), lambda: rolling_friction(0.2)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for case in cases:
