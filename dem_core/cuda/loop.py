@@ -156,7 +156,9 @@ def advance(b, n_steps, record_last):
             status = STATUS_OVERLAP
         elif not (st[F_VMAX2] <= sim.limits[1] * sim.limits[1]):
             status = STATUS_SPEED
-    pdiag, pkin = download(b, sample=done == n_steps and status == STATUS_OK or done > 0)
+    # the sums of the sample step are current only when the last step ran (a stop leaves them
+    # to the host's refresh, as on the CPU)
+    pdiag, pkin = download(b, sample=status == STATUS_OK)
     if status != STATUS_OK:
         _fill_out(sim.K.out, status, done - 1, pdiag, pkin)
     if record_last and status == STATUS_OK:
