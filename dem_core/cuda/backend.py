@@ -77,7 +77,9 @@ class CudaBackend:
         self.wcount = cuda.to_device(np.zeros(n, np.int32))
         self.whist = cuda.to_device(np.zeros((n * max(nw, 1), hw)))
         self.wtouch = cuda.to_device(np.zeros(n * max(nw, 1), np.uint8))
-        self.wrec = cuda.to_device(np.zeros((n * max(nw, 1), N_REC)))
+        # the contact records (frames) are allocated at the first recorded step
+        self.wrec = None
+        self.rec_none = cuda.to_device(np.zeros((1, N_REC)))
         self.own = dev((n, 7))
         self.pled = cuda.to_device(np.zeros((n, N_LEDGER)))
         self.pshare3 = cuda.to_device(np.zeros((1, n, N_PP)))
@@ -110,8 +112,17 @@ class CudaBackend:
         self.rcount = cuda.to_device(np.zeros(n, np.int32))
         self.pres = cuda.device_array((n * cap, N_PRES))
         self.pflag = cuda.to_device(np.zeros(n * cap, np.uint8))
-        self.rec = cuda.to_device(np.zeros((n * cap, N_REC)))
+        self.rec = None
         self.cap = cap
+
+    def records(self):
+        """The sphere-sphere and sphere-wall contact records (allocated on first use: a run
+        without frames never holds them)."""
+        if self.rec is None:
+            self.rec = self.cuda.to_device(np.zeros((self.n * self.cap, N_REC)))
+        if self.wrec is None:
+            self.wrec = self.cuda.to_device(np.zeros((self.n * max(self.nw, 1), N_REC)))
+        return self.rec, self.wrec
 
     def _grow_rows(self, need):
         """Larger row tables, the current rows copied into them (their slots renumbered)."""

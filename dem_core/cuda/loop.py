@@ -126,17 +126,18 @@ def advance(b, n_steps, record_last):
             rows = b.rows
         sample = s == n_steps - 1
         record = record_last and sample
+        rec, wrec = b.records() if record else (b.rec_none, b.rec_none)
         k["pairs"][g, bs](dp["position"], dp["velocity"], dp["velocity_pred"], dp["spin"],
                              dp["spin_pred"], dp["radius"], dp["mass"], dp["material"],
                              dp["table"], rows["nbr"], rows["ncount"], rows["hist"],
-                             rows["touch"], b.rec, b.pres, b.pflag, b.own, b.pled,
+                             rows["touch"], rec, b.pres, b.pflag, b.own, b.pled,
                              b.pshare3[0], b.psamp, b.pdiag, dt, sample, record)
         k["gather"][g, bs](b.fstat, dp["position"], dp["velocity"], dp["velocity_pred"],
                               dp["spin"], dp["spin_pred"], dp["force"], dp["torque"],
                               dp["roll_torque"], dp["roll_strength"], dp["radius"], dp["mass"],
                               dp["inv_mass"], dp["inertia"], dp["inv_inertia"], dp["material"],
                               dp["gravity"], dp["table"], b.rev, b.rcount, b.pres, b.pflag,
-                              b.own, b.wlist, b.wcount, b.whist, b.wtouch, b.wrec, dw["center"],
+                              b.own, b.wlist, b.wcount, b.whist, b.wtouch, wrec, dw["center"],
                               dw["axis1"], dw["axis2"], dw["normal"], dw["half"], dw["velocity"],
                               dw["material"], b.wblock, b.pled, b.pshare3[0], b.pshare3,
                               b.psamp, b.pdiag, b.pkin, b.proll, b.ident_lo, b.ident_hi, dt,
