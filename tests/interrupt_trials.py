@@ -66,11 +66,21 @@ def grainlab(args, **kw):
                             stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals, **kw)
 
 
-def reference(folder) -> str:
+def reference(folder, in_process=False) -> str:
+    """The uninterrupted run of the scene, ``grainlab run`` in a process of its own, or with
+    ``in_process`` in this one (the same command through ``grainlab.cli.main``: the test suite's
+    way, which shares this process's compiled kernels instead of compiling them once more; the
+    400 spheres run on one thread either way, so the trials compare bit for bit)."""
     scene = os.path.join(folder, "trial.toml")
     with open(scene, "w") as fh:
         fh.write(SCENE)
     ref = os.path.join(folder, "reference.nc")
+    if in_process:
+        from grainlab.cli import main
+
+        if main(["run", scene, "-o", ref, "-q"]) != 0:
+            raise RuntimeError("reference run failed")
+        return scene
     p = grainlab(["run", scene, "-o", ref, "-q"])
     out, err = p.communicate(timeout=600)
     if p.returncode != 0:
@@ -144,9 +154,10 @@ def trial(folder, scene, sig, rng, k) -> tuple:
     return True, f"{n} samples, {m} frames, status {ds.attrs['run_status'][:40]}"
 
 
-def run_trials(folder, trials, signals=(signal.SIGINT, signal.SIGTERM, signal.SIGKILL), seed=0, log=print):
+def run_trials(folder, trials, signals=(signal.SIGINT, signal.SIGTERM, signal.SIGKILL), seed=0, log=print,
+               reference_in_process=False):
     rng = random.Random(seed)
-    scene = reference(folder)
+    scene = reference(folder, in_process=reference_in_process)
     counts = {}
     for sig in signals:
         ok = fin = 0

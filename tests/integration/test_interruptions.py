@@ -10,7 +10,9 @@ import interrupt_trials as T
 
 
 def test_a_signal_at_a_random_instant_leaves_every_completed_sample_and_frame(tmp_path):
-    counts = T.run_trials(str(tmp_path), 1, seed=7, log=print)     # shown if the test fails
+    # the uninterrupted reference runs in this process, on the kernels the full-disk tests use too
+    counts = T.run_trials(str(tmp_path), 1, seed=7, log=print,     # shown if the test fails
+                          reference_in_process=True)
     assert all(c["passed"] == c["trials"] for c in counts.values()), counts
     assert all(c["finished_first"] == 0 for c in counts.values()), counts      # every one interrupted
 

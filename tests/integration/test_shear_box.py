@@ -13,6 +13,12 @@ from tolerances import (CARRIED_OVER, FORCE_FLOOR, FORMULA5_EVENT, FORMULA5_EVEN
                         IMPULSE_MOMENTUM, INERTIAL_NUMBER, MOMENTUM_RATE, POSITION_ROUND_OFF, RECOMPUTED, ROUND_OFF,
                         SERVO_MAX, SERVO_MEDIAN, SERVO_P95, SHEAR_CLOSURE)
 
+# the seeded runs differ from the module's run in a shear setting only: they shear to 0.1 mm (a
+# sixth of its 0.6 mm, in 200 samples still), all their checks need (the restored start, the servo
+# from the first step, the carried-over ledger and its closure); the module's run covers the rest
+SEEDED = "protocol.target_displacement=0.0001"
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("shear") / "small.nc")
@@ -116,7 +122,7 @@ def test_checkpoint_seeds_a_shear_run(run, tmp_path):
     ck = read_checkpoint(path)
     assert ck["preparation_key"] == xr.open_dataset(path).attrs["preparation_key"]
     out = str(tmp_path / "seeded.nc")
-    seeded = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.target_displacement=0.0003"]),
+    seeded = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + [SEEDED]),
                             out, progress=False, log=lambda *a: None, from_checkpoint=path)
     assert seeded["sample_height_H0"] == pytest.approx(summary["sample_height_H0"])
     ds0, ds1 = xr.open_dataset(path), xr.open_dataset(out)
@@ -134,8 +140,7 @@ def test_tangential_model_switch_keeps_the_ledger_continuous(run, tmp_path):
     cumulative ledger carry over, and the closure still holds over the shear phase."""
     path, summary = run
     out = str(tmp_path / "coulomb.nc")
-    s = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ['model.tangential="coulomb"',
-                                                                "protocol.target_displacement=0.0003"]),
+    s = run_shear_test(Scene.from_toml(DEMO, overrides=SMALL + ['model.tangential="coulomb"', SEEDED]),
                        out, progress=False, log=lambda *a: None, from_checkpoint=path)
     assert s["tangential_model"] == "coulomb"
     ds = xr.open_dataset(out)

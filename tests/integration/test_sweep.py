@@ -1,10 +1,14 @@
-"""Parameter studies on Dask (lab.sweep, grainlab sweep, grainlab report DIR).
+"""Parameter studies on Dask (lab.sweep, grainlab sweep, grainlab report DIR, lab.speed_error).
 
 One real 4-case sweep of a tiny shear box (150 spheres, one prepared sample) runs on a
 LocalCluster of 2 worker processes (module fixture); the failure/resume and existing-scheduler
 tests extend a copy of it by new cases, so only a few extra shear runs (seconds each) are paid.
+The speed-against-error study, a sweep of its own, runs its cases on the same workers, whose
+kernels are compiled by then.
 """
+import functools
 import json
+import math
 import os
 import shutil
 import socket
@@ -22,7 +26,7 @@ from lab.sweep import (case_name, dataset_status, dimension_names, local_cluster
                        plan_sweep, preset, read_manifest, run_sweep, split_values)
 from grainlab.cli import main  # noqa: E402
 from small_runs import TINY  # noqa: E402
-from tolerances import ROUND_OFF, SHEAR_START_WORK, TINY_CLOSURE  # noqa: E402
+from tolerances import ROUND_OFF, SHEAR_START_WORK, TINY_CLOSURE, TINY_SHEAR_CLOSURE  # noqa: E402
 
 
 BASE_VARY = ["interactions.0.friction=0.1,0.3", "simulation.courant=0.3,0.25"]
@@ -268,6 +272,55 @@ def test_failure_is_contained_and_rerun_resumes(base, client, tmp_path):
     assert all(st[n]["finished"] == t_mid[n] for n in st if n != failing)
     attrs, _ = _attrs(os.path.join(out, failing + ".nc"))
     assert attrs["run_status"] == "complete" and attrs["seeded_from"].endswith(NAMES[0] + ".nc")
+
+
+# ------------------------------------------------------------------ the speed-against-error study
+def test_speed_vs_error_study_compares_ensembles_with_their_spread(client, tmp_path, monkeypatch):
+    """The study on the tiny box: two seeds, two Courant numbers, one model. Its sweep is given
+    this module's client (the LocalCluster it starts without one is the sweep's own, which
+    test_failed_preparation_fails_its_group runs)."""
+    import lab.sweep
+    from lab.speed_error import run
+
+    monkeypatch.setattr(lab.sweep, "run_sweep", functools.partial(lab.sweep.run_sweep, client=client))
+    out = str(tmp_path / "sve")
+    rows = run(out, scene="demo", courants=(0.5, 0.25), models=("mindlin",), seeds=(7, 8), overrides=TINY,
+               workers=1, progress=False, out=open(os.devnull, "w"))
+    assert [r["courant"] for r in rows] == [0.5, 0.25] and all(r["seeds"] == 2 for r in rows)
+    ref = [r for r in rows if r["reference"]]
+    assert len(ref) == 1 and ref[0]["courant"] == 0.25 and ref[0]["tau_deviation"] == 0.0
+    coarse = [r for r in rows if not r["reference"]][0]
+    assert coarse["tau_deviation"] > 0 and coarse["shear_seconds"] > 0
+    # two independently prepared samples differ: the spread is the scatter between them
+    assert coarse["tau_spread"] > 0 and coarse["ev_spread"] > 0 and coarse["peak_spread"] > 0
+    data = json.load(open(os.path.join(out, "speed_vs_error.json")))
+    peaks = [s["peak_stress_ratio"] for s in data["per_seed"] if s["courant"] == 0.25]
+    assert len(peaks) == 2
+    assert coarse["peak_spread"] == pytest.approx(abs(peaks[0] - peaks[1]) / math.sqrt(2), rel=ROUND_OFF)
+    coarse_peaks = [s["peak_stress_ratio"] for s in data["per_seed"] if s["courant"] == 0.5]
+    assert coarse["peak_deviation"] == pytest.approx(abs(np.mean(coarse_peaks) - np.mean(peaks)), rel=ROUND_OFF)
+    # the verdict is the stated rule, recomputed here
+    expect = (coarse["tau_deviation"] <= coarse["tau_spread"] and coarse["ev_deviation"] <= coarse["ev_spread"]
+              and coarse["peak_deviation"] <= coarse["peak_spread"] and coarse["closure"] < 0.01)
+    assert coarse["acceptable"] is expect
+    rec = data["recommendation"]["mindlin"]
+    assert rec["within_spread"] == (0.5 if expect else None) and rec["seeds"] == 2
+    # the closure residual is the integration error, small at both C (its fall with dt is tested
+    # where it is deterministic: test_solver, the pour's closure order)
+    assert 0 < ref[0]["closure"] < TINY_SHEAR_CLOSURE and coarse["closure"] < TINY_SHEAR_CLOSURE
+    assert rec["closure_only"] == 0.5
+    # the table counts the shear steps only (the preparing case's file also holds its preparation)
+    assert abs(coarse["steps"] - ref[0]["steps"] / 2) <= 1
+    for name in ("README.md", "speed_vs_error.png", "speed_vs_error_curves.png", "speed_vs_error.json"):
+        assert os.path.getsize(os.path.join(out, name)) > 100
+    assert "grainlab bench --speed-vs-error" in open(os.path.join(out, "README.md")).read()
+
+
+def test_the_study_refuses_a_single_seed(tmp_path):
+    from lab.speed_error import run
+
+    with pytest.raises(ValueError, match="at least two seeds"):
+        run(str(tmp_path), seeds=(7,), out=open(os.devnull, "w"))
 
 
 def test_failed_preparation_fails_its_group(tmp_path, capsys):
