@@ -16,6 +16,7 @@ from functools import lru_cache
 from numba import cuda
 
 from ..contact.geometry import wall_candidate
+from .row_ops import sort_row
 from .step_kernels import F_OVERFLOW
 
 
@@ -97,14 +98,7 @@ def build_cell_kernels():
         if k > cap:
             cuda.atomic.add(fstat, F_OVERFLOW, 1.0)
             k = cap
-        # insertion sort of the row (a few tens of entries)
-        for a in range(1, k):
-            v = nbr[i, a]
-            b = a - 1
-            while b >= 0 and nbr[i, b] > v:
-                nbr[i, b + 1] = nbr[i, b]
-                b -= 1
-            nbr[i, b + 1] = v
+        sort_row(nbr, i, k)
         ncount[i] = k
         rcount[i] = 0
         # carry the history of touching contacts over (both rows sorted: a merge)
@@ -165,14 +159,7 @@ def build_cell_kernels():
         j = cuda.grid(1)
         if j >= rcount.shape[0]:
             return
-        k = min(rcount[j], rev.shape[1])
-        for a in range(1, k):
-            v = rev[j, a]
-            b = a - 1
-            while b >= 0 and rev[j, b] > v:
-                rev[j, b + 1] = rev[j, b]
-                b -= 1
-            rev[j, b + 1] = v
+        sort_row(rev, j, min(rcount[j], rev.shape[1]))
 
     @cuda.jit
     def k_walls_reset(center, ref_center):

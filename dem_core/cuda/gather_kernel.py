@@ -10,15 +10,15 @@ from functools import lru_cache
 from numba import cuda
 
 from ..contact.columns import (L_FRICTION, L_NORMAL_DAMPING, L_SEPARATION, L_TANGENTIAL_DAMPING,
-                               N_WALLACC, P_DN, P_DT, P_E, P_G, P_MU, P_MUR, PP_FRICTION,
-                               PP_NORMAL_DAMPING, PP_SEPARATION, PP_TANGENTIAL_DAMPING, R_OVERLAP,
+                               N_WALLACC, P_DN, P_DT, P_E, P_G, P_MU, P_MUR, R_OVERLAP,
                                S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_MAX_OVERLAP, S_SLIDING,
                                S_WALL_CONTACTS, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC)
 from ..contact.geometry import wall_overlap
 from ..contact.normal import hertz_energy, hertz_tangent_stiffness
-from ..contact.pair import _make_pair, _record
+from ..contact.pair import _add_share, _make_pair, _record
 from ..contact.spec import ContactSpec
 from ..integrate import K_ROLL, K_VMAX2, _close_chunk
+from .row_ops import add_ledger
 from .columns import (F_OVERLAP, F_VMAX2, G_APP, G_J, G_OV, PR_F, PR_FR, PR_ND, PR_Q, PR_S,
                       PR_SEP, PR_TD)
 
@@ -188,15 +188,9 @@ def build_gather_kernel(spec: ContactSpec, n_walls: int):
             if ROLLING:
                 roll_strength[i] = rl
             if LEDGER:
-                pled[i, L_NORMAL_DAMPING] += l_nd
-                pled[i, L_TANGENTIAL_DAMPING] += l_td
-                pled[i, L_FRICTION] += l_fr
-                pled[i, L_SEPARATION] += l_sep
+                add_ledger(pled, i, l_nd, l_td, l_fr, l_sep)
                 if PER_PARTICLE:
-                    pshare[i, PP_NORMAL_DAMPING] += e_nd
-                    pshare[i, PP_TANGENTIAL_DAMPING] += e_td
-                    pshare[i, PP_FRICTION] += e_fr
-                    pshare[i, PP_SEPARATION] += e_sep
+                    _add_share(pshare, i, e_nd, e_td, e_fr, e_sep)
             pdiag[i, G_OV] = max_ov
             if max_app > pdiag[i, G_APP]:
                 pdiag[i, G_APP] = max_app

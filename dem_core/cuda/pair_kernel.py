@@ -10,13 +10,12 @@ from functools import lru_cache
 
 from numba import cuda
 
-from ..contact.columns import (L_FRICTION, L_NORMAL_DAMPING, L_SEPARATION, L_TANGENTIAL_DAMPING,
-                               P_DN, P_DT, P_E, P_G, P_MU, P_MUR, PP_FRICTION, PP_NORMAL_DAMPING,
-                               PP_SEPARATION, PP_TANGENTIAL_DAMPING, R_OVERLAP, S_CONTACTS,
+from ..contact.columns import (P_DN, P_DT, P_E, P_G, P_MU, P_MUR, R_OVERLAP, S_CONTACTS,
                                S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_SLIDING)
 from ..contact.normal import hertz_energy
-from ..contact.pair import _make_pair, _record
+from ..contact.pair import _add_share, _make_pair, _record
 from ..contact.spec import ContactSpec
+from .row_ops import add_ledger
 from .columns import G_APP, G_I, G_J, G_OV, PR_F, PR_FR, PR_ND, PR_Q, PR_S, PR_SEP, PR_TD
 
 
@@ -183,15 +182,9 @@ def build_pair_kernel(spec: ContactSpec):
         own[i, 5] = qiz
         own[i, 6] = rolli
         if LEDGER:
-            pled[i, L_NORMAL_DAMPING] += l_nd
-            pled[i, L_TANGENTIAL_DAMPING] += l_td
-            pled[i, L_FRICTION] += l_fr
-            pled[i, L_SEPARATION] += l_sep
+            add_ledger(pled, i, l_nd, l_td, l_fr, l_sep)
             if PER_PARTICLE:
-                pshare[i, PP_NORMAL_DAMPING] += e_nd
-                pshare[i, PP_TANGENTIAL_DAMPING] += e_td
-                pshare[i, PP_FRICTION] += e_fr
-                pshare[i, PP_SEPARATION] += e_sep
+                _add_share(pshare, i, e_nd, e_td, e_fr, e_sep)
         pdiag[i, G_OV] = max_ov
         pdiag[i, G_I] = i
         pdiag[i, G_J] = max_j
