@@ -53,8 +53,14 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
         a schedule saved from it (plain JSON) carries that phase on where it was, to the step
     A phase given as a duration ends at that simulated time whatever dt does on the way.
     Returns the number of steps taken.
+
+    Order after each sample: the writer's sample (and frame), ``loop`` updated, ``on_sample``,
+    a requested stop (signal), then ``stop``. A schedule saved by ``on_sample`` therefore
+    predates that sample's ``stop`` verdict, so a phase carried on from it asks ``stop`` first
+    (and ends there, with its closing frame, where the uninterrupted run ended).
     """
-    if loop and "done" in loop:                # carry on a phase from its saved schedule
+    resumed = bool(loop and "done" in loop)
+    if resumed:                                # carry on a phase from its saved schedule
         steps, t_end, sample_every, every, n_samples, start, done = (
             loop[k] for k in ("steps", "t_end", "sample_every", "every", "n_samples", "start", "done"))
         frame_at = set(loop["frame_at"])
@@ -81,7 +87,19 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
         start = sim.time
     if loop is not None:
         loop.update(steps=steps, t_end=t_end, sample_every=sample_every, every=every, n_samples=n_samples,
-                    start=start, done=done, frame_at=sorted(frame_at))
+                    start=start, done=done, frame_at=sorted(frame_at), recorded=bool(loop.get("recorded")))
+
+    def finish(recorded):
+        """A phase that ends early still ends with a frame (one more recorded step)."""
+        if frames and writer is not None and not recorded:
+            sim.advance(1, record=True)
+            writer.sample(phase, extra(sim) if extra is not None else None)
+            writer.frame(phase)
+            return 1
+        return 0
+
+    if resumed and stop is not None and stop(sim):
+        return done + finish(loop["recorded"])
     bar = tqdm(total=steps, initial=done, desc=desc or phase, unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, file=sys.stderr, mininterval=0.5)
     k = 0
@@ -125,7 +143,7 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                 if record:
                     writer.frame(phase)
             if loop is not None:
-                loop.update(done=done, frame_at=sorted(frame_at))
+                loop.update(done=done, frame_at=sorted(frame_at), recorded=record)
             if on_sample is not None:
                 on_sample(sim, ex)
             _check_stop()
@@ -138,12 +156,7 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                 last_post = now
             k += 1
             if stop is not None and stop(sim):
-                if frames and writer is not None and not record:
-                    # a phase that ends early still ends with a frame (one more recorded step)
-                    sim.advance(1, record=True)
-                    done += 1
-                    writer.sample(phase, extra(sim) if extra is not None else None)
-                    writer.frame(phase)
+                done += finish(record)
                 break
     finally:
         bar.close()

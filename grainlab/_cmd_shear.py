@@ -9,7 +9,7 @@ def run_scene_file(path, output, overrides=(), threads=None, progress=True, from
     """Run a scene file of any kind; shear-box scenes run their whole protocol.
 
     ``from_checkpoint``: a shear-box dataset whose prepared sample seeds this run.
-    ``resume``: carry on the shear run in ``output`` from its last shear checkpoint.
+    ``resume``: carry on the shear run in ``output`` from its last shear checkpoint (any phase).
     """
     from dem_core import Scene, SceneError, run
     from dem_core.protocols.shear_run import run_shear_test

@@ -52,9 +52,10 @@ def main(argv=None):
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="DATASET",
                    help="shear-box scenes: start shearing from the sample prepared in DATASET")
     p.add_argument("--resume", action="store_true",
-                   help="shear-box scenes: carry on the run in -o OUTPUT from its last shear frame (the "
-                        "same scene and --set values; a complete run is only reported, a dataset with no "
-                        "shear checkpoint is run from the beginning)")
+                   help="shear-box scenes: carry on the run in -o OUTPUT from its last checkpoint, in the "
+                        "phase it stopped in (every 5 min while preparing, every shear frame while "
+                        "shearing; the same scene and --set values; a complete run is only reported, a "
+                        "dataset with no shear checkpoint is run from the beginning)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("verify", help="run the particle-level benchmark suite (Chung & Ooi 2011) and print a table")

@@ -1,20 +1,25 @@
-"""A shear run resumed from its last shear frame.
+"""A shear-box run resumed from its last checkpoint, in whichever phase it stopped.
 
-While it shears, ``run_shear_test`` stores at every shear frame (every twentieth of the phase
-when it has no frames) the group ``shear_checkpoint`` of its dataset, replacing the one before
-(the part ``shear_checkpoint.nc`` while the run goes): ``checkpoint(sim)``, the solver's
+``run_shear_test`` keeps the group ``shear_checkpoint`` (the checkpoint of the shear test; the
+part ``shear_checkpoint.nc`` while the run goes) in its dataset, replacing the one before: while
+it deposits and consolidates, every five minutes of wall time (``PrepCheckpoints``), and
+while it shears, at every shear frame (every twentieth of the phase when it has no frames;
+``ShearCheckpoints``). A checkpoint holds ``checkpoint(sim)``, the solver's
 ``exact_state`` (its arrays as they are: cell order, Verlet lists, per-chunk buffers, the
-watchdog's memory), the protocol's state (``ShearTest.protocol_state``: H0, the shear speed,
-x0 and the cap height at shear start, the energies then, the results, the momentum rate's last
-sample, the phase's schedule), how many samples, frames and contacts the dataset held, the
-preparation key and every scene setting with its hash. A complete run leaves it out.
+contact table with a preparation friction, the watchdog's memory), the protocol's state
+(``ShearTest.protocol_state``: the phase, H0, the shear speed, x0 and the cap height at shear
+start, the energies then, the results, the momentum rate's last sample, the running phase's
+schedule, the consolidation's count of good samples), how many samples, frames and contacts the
+dataset held, the preparation key and every scene setting with its hash. A complete run leaves
+it out.
 
-``resume_point`` reads what a dataset offers (nothing, a complete run, or a shear checkpoint
-of this scene: another scene's is a ``SceneError`` naming the settings that differ);
-``ResumePoint.start`` rebuilds the shear phase's simulation from it, and ``seed`` reopens the
-dataset with its samples and frames up to the checkpoint, puts the state back and carries the
-run on. With the threads and contact model it was written with, the continuation is bit for bit
-the uninterrupted run's; with others, the same run to round-off.
+``resume_point`` reads what a dataset offers (nothing, a complete run, or a checkpoint of this
+scene: another scene's is a ``SceneError`` naming the settings that differ);
+``ResumePoint.start`` rebuilds the stopped phase's simulation (the preparation's or the shear
+phase's contact model), and ``seed`` reopens the dataset with its samples and frames up to the
+checkpoint, puts the state back and carries the run on from that phase. With the threads and
+contact model it was written with, the continuation is bit for bit the uninterrupted run's;
+with others, the same run to round-off.
 """
 from __future__ import annotations
 
@@ -115,22 +120,25 @@ def resume_point(scene, output):
 
 
 class ResumePoint:
-    """A shear checkpoint of this scene in the dataset ``output`` (read from ``source``)."""
+    """A shear checkpoint of this scene in the dataset ``output`` (read from ``source``);
+    ``phase`` is the phase it was written in (deposition, consolidation or shear)."""
 
     def __init__(self, output, source, ck):
         self.output, self.source, self.ck = os.fspath(output), os.fspath(source), ck
         self.protocol = json.loads(ck["protocol"])
         self.elapsed = json.loads(ck["elapsed"])
+        self.phase = self.protocol["phase"]
 
     def start(self, test):
-        """The shear phase's ``Simulation`` for ``test`` (built without one): built as the run
+        """The stopped phase's ``Simulation`` for ``test`` (built without one): built as the run
         was, on the scene's placement and walls (every check of a new scene holds there, and
-        none is asked of a sheared state), with the shear phase's model; the state goes in
-        with ``seed``."""
+        none is asked of a deposited or sheared state), with the contact model of that phase
+        (the preparation's or the shear phase's); the state goes in with ``seed``."""
         from ..solver import Simulation
 
-        test.sim = Simulation(position=test.box.position, tangential=test.box.shear_tangential,
-                              **test._simulation_args)
+        box = test.box
+        model = box.shear_tangential if self.phase == "shear" else box.prep_tangential
+        test.sim = Simulation(position=box.position, tangential=model, **test._simulation_args)
         return test.sim
 
     def set_aside(self) -> None:
@@ -159,8 +167,14 @@ class ResumePoint:
             os.remove(self.source)
         clock["wall"] -= float(self.elapsed["wall_seconds"])
         clock["shear_before"] = float(self.elapsed["shear_seconds"])
-        loop = test.shear_loop
         how = "bit for bit" if exact else f"from the same state, not bit for bit ({layout_change(sim, ck)})"
+        if self.phase != "shear":
+            loop = test.prep_loop
+            log(f"{self.phase} resumed from the shear checkpoint of {self.output} at t = {sim.time:.6g} s "
+                f"(step {sim.step}, {loop['done']} of at most {loop['steps']} steps of the phase, {writer.n_time} "
+                f"samples and {writer.n_frame} frames kept; the run continues {how})")
+            return
+        loop = test.shear_loop
         log(f"shearing at {test.shear_speed * 1e3:.4g} mm/s resumed from the shear checkpoint of {self.output} "
             f"at u = {test.u * 1e3:.4g} of {test.box.target_displacement * 1e3:.3g} mm (step {sim.step}, "
             f"{loop['done']} of {loop['steps']} shear steps, {writer.n_time} samples and {writer.n_frame} frames kept; "
@@ -196,17 +210,43 @@ class ShearCheckpoints:
             self.write()
 
     def write(self) -> None:
+        """Store the checkpoint now (replacing the one before)."""
         from ..checkpoint import checkpoint, exact_state
 
         w, sim, now = self.writer, self.test.sim, _time.perf_counter()
         ck = checkpoint(sim)
         ck.update(exact_state(sim))
+        sheared = now - self.clock["shear"] if "shear" in self.clock else 0.0
         elapsed = {"wall_seconds": now - self.clock["wall"],
-                   "shear_seconds": now - self.clock["shear"] + self.clock.get("shear_before", 0.0)}
+                   "shear_seconds": sheared + self.clock.get("shear_before", 0.0)}
         w.log.sync()                       # the samples it counts are on disk before it is
         w.write_checkpoint(ck, group=GROUP, format=FORMAT, preparation_key=self.key, shear_settings=self.settings,
                            shear_settings_hash=self.hash, protocol=json.dumps(self.test.protocol_state(), default=float),
                            n_time=w.n_time, n_frame=w.n_frame, n_contact=w.n_contact, elapsed=json.dumps(elapsed))
+
+
+class PrepCheckpoints(ShearCheckpoints):
+    """The preparation phases' ``on_sample`` (deposition and consolidation): the shear
+    checkpoint after the first sample at least ``INTERVAL`` seconds of wall time after the one
+    before (or after the preparation began). Both phases end when the sample has settled, long
+    before their scheduled end, so a share of their schedule would be no measure of the work a
+    stop loses; a stopped preparation loses at most ``INTERVAL`` seconds of it."""
+
+    #: wall time between two preparation checkpoints [s]
+    INTERVAL = 300.0
+
+    def __init__(self, writer, test, key, settings, clock):
+        super().__init__(writer, test, key, settings, clock)
+        self.last = _time.perf_counter()
+
+    def due(self) -> bool:
+        return _time.perf_counter() - self.last >= self.INTERVAL
+
+    def __call__(self, sim, extra) -> None:
+        self.samples += 1
+        if self.due():
+            self.write()
+            self.last = _time.perf_counter()
 
 
 def can_resume(scene, output) -> bool:

@@ -1,8 +1,9 @@
 """One whole shear run into a dataset (``run_shear_test``): the phases of
 ``shear_test.ShearTest`` in order, the consolidated sample stored as a checkpoint in the dataset
 (group ``checkpoint``, with its preparation key) and the restart from such a checkpoint, the
-shear checkpoint at every shear frame and the resume from it (``shear_resume``), the run's
-status when it stops (complete, interrupted, failed in which phase), and its summary.
+shear checkpoint kept through every phase and the resume from it in the phase it was written in
+(``shear_resume``), the run's status when it stops (complete, interrupted, failed in which
+phase), and its summary.
 """
 from __future__ import annotations
 
@@ -50,15 +51,16 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
     The consolidated state is stored in the dataset (group ``checkpoint``, with the
     preparation key). ``from_checkpoint`` names a dataset holding one: preparation is then
     skipped and the run starts at shearing from that sample (its key must match this scene's).
-    ``resume``: if ``output`` holds a shear checkpoint of this scene (``shear_resume``), carry
-    its run on from there, keeping what it wrote before; a complete run is only reported; with
-    nothing to resume the run starts from the beginning.
+    ``resume``: if ``output`` holds a shear checkpoint of this scene (``shear_resume``; written
+    in deposition, consolidation or shear), carry its run on from there, in that phase, keeping
+    what it wrote before; a complete run is only reported; with nothing to resume the run starts
+    from the beginning.
     """
     from ..api import describe
     from ..checks import output_file
     from ..output import read_checkpoint
     from ..checkpoint import checkpoint, restore
-    from .shear_resume import GROUP, ShearCheckpoints, resume_point, settings_hash, shear_settings
+    from .shear_resume import GROUP, PrepCheckpoints, ShearCheckpoints, resume_point, settings_hash, shear_settings
 
     t_start = _time.perf_counter()
     output_file(output, inputs=[scene.source, from_checkpoint])     # before the compile
@@ -90,19 +92,24 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
                        extra_time=SHEAR_TIME, phase_names=PHASES, contacts=scene.data["output"]["contacts"])
     status = "complete"
     clock = {"wall": t_start}
+    # the phase a resumed run carries on in (None: a new run, or one seeded by a checkpoint)
+    resumed = None if point is None else point.phase
     try:
         writer.set_attrs(**shear_attrs(test), preparation_key=key)
         if point is not None:
             point.seed(writer, test, clock, log=log)
-        elif ck is None:
-            writer.sample("deposition", test.extra(sim))
-            writer.frame("deposition")
-            test.deposit(writer, progress)
-            test.consolidate(writer, progress)
+        if resumed in ("deposition", "consolidation") or (point is None and ck is None):
+            if resumed is None:
+                writer.sample("deposition", test.extra(sim))
+                writer.frame("deposition")
+            prep = PrepCheckpoints(writer, test, key, settings, clock)
+            if resumed != "consolidation":
+                test.deposit(writer, progress, on_sample=prep, resume=resumed == "deposition")
+            test.consolidate(writer, progress, on_sample=prep, resume=resumed == "consolidation")
             test.results["shear_start_time"] = sim.time
             writer.write_checkpoint(checkpoint(sim), preparation_key=key,
                                     **{k: v for k, v in test.results.items() if isinstance(v, float)})
-        else:
+        elif point is None:
             restore(sim, ck)
             test.phase = "consolidation"
             for k in ("sample_height_H0", "porosity", "coordination_number", "coordination_number_with_walls",
@@ -121,7 +128,7 @@ def run_shear_test(scene, output, *, progress=True, threads=None, log=print, fro
                          shear_settings_hash=settings_hash(settings))
         clock["shear"] = _time.perf_counter()
         test.shear(writer, progress, on_sample=ShearCheckpoints(writer, test, key, settings, clock),
-                   resume=point is not None)
+                   resume=resumed == "shear")
         test.results["shear_seconds"] = _time.perf_counter() - clock["shear"] + clock.get("shear_before", 0.0)
         # the summary goes into the dataset before it is closed (one consolidation, no rewrite)
         summary = dict(test.results)

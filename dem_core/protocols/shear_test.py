@@ -30,7 +30,10 @@ class ShearTest:
     sample's measured numbers (H0, porosity, coordination, the shear speed...)."""
 
     #: what the test keeps from one sample to the next (with ``_prev``): ``protocol_state``
-    STATE = ("H0", "shear_speed", "u", "phase", "results", "cap0", "x0", "shear_start", "shear_run", "shear_loop")
+    STATE = ("H0", "shear_speed", "u", "phase", "results", "cap0", "x0", "shear_start", "shear_run", "shear_loop",
+             "prep_loop", "consolidation_ok")
+    #: the values of the keys a protocol state written before they existed lacks
+    STATE_DEFAULTS = {"prep_loop": {}, "consolidation_ok": 0}
 
     def __init__(self, box: ShearBox, threads=None, log=print, build=True):
         from ..solver import Simulation
@@ -49,6 +52,8 @@ class ShearTest:
         self._prev = None
         self.cap0 = self.x0 = self.shear_start = self.shear_run = None
         self.shear_loop = {}
+        self.prep_loop = {}          # the schedule of the preparation phase that runs
+        self.consolidation_ok = 0    # consecutive consolidation samples within tolerance
 
     @classmethod
     def from_scene(cls, scene, threads=None, log=print, build=True) -> "ShearTest":
@@ -59,14 +64,15 @@ class ShearTest:
         """The protocol's state between two samples, as plain JSON values: the sample height H0,
         the shear speed, the displacement u and its reference x0, the cap's height at shear start,
         the energies at shear start, the results so far, the last (time, x-momentum) of the
-        momentum rate, the shear phase's arguments and its schedule (steps done, frames due)."""
+        momentum rate, the shear phase's arguments and its schedule (steps done, frames due), the
+        running preparation phase's schedule and the consolidation's count of good samples."""
         out = {k: getattr(self, k) for k in self.STATE}
         out["prev"] = None if self._prev is None else list(self._prev)
         return out
 
     def load_protocol_state(self, state: dict) -> None:
         for k in self.STATE:
-            setattr(self, k, state[k])
+            setattr(self, k, state[k] if k in state else self.STATE_DEFAULTS[k])
         self._prev = None if state["prev"] is None else tuple(state["prev"])
 
     # ---------------------------------------------------------------- measurements
@@ -140,11 +146,16 @@ class ShearTest:
         return out
 
     # ---------------------------------------------------------------- phases
-    def deposit(self, writer=None, progress=True):
+    def deposit(self, writer=None, progress=True, on_sample=None, resume=False):
+        """The deposition phase; ``on_sample(sim, extra)`` after every sample. ``resume``: carry
+        on a deposition whose state was restored (``load_protocol_state`` and the simulation's,
+        whose contact table holds the preparation friction)."""
         sim, pr = self.sim, self.protocol
         self.phase = "deposition"
-        if self.box.prep_friction is not None:
-            sim.set_friction(self.box.particle_material, self.box.particle_material, float(self.box.prep_friction))
+        if not resume:
+            self.prep_loop = {}
+            if self.box.prep_friction is not None:
+                sim.set_friction(self.box.particle_material, self.box.particle_material, float(self.box.prep_friction))
         g = float(np.linalg.norm(sim.gravity)) or 9.81
         t_fall = math.sqrt(2.0 * self.box.top / g)
         t_max = float(pr.get("max_deposition_time", 6.0 * t_fall + 0.1))
@@ -162,38 +173,43 @@ class ShearTest:
         steps = max(1, int(t_max / sim.dt))
         run_phase(sim, writer, steps=steps, sample_every=max(1, steps // pr["samples"]), frames=1,
                   phase="deposition", stop=settled, extra=self.extra, progress=progress,
-                  desc="deposition")
+                  desc="deposition", on_sample=on_sample, loop=self.prep_loop)
         self.results["deposition_time"] = sim.time
 
-    def consolidate(self, writer=None, progress=True):
+    def consolidate(self, writer=None, progress=True, on_sample=None, resume=False):
+        """The consolidation phase (cap lowered onto the sample, servo to sigma_n, until load and
+        kinetic energy hold); ``on_sample`` and ``resume`` as for ``deposit`` (the cap's place
+        and servo are part of the restored state)."""
         sim, pr = self.sim, self.protocol
         self.phase = "consolidation"
         P = sim.P
-        zmax = float(np.max(P.position[:, 2] + P.radius))
-        cap = sim.wall_index["top"]
-        center = sim.W.center[cap].copy()
-        center[2] = zmax + 0.25 * float(P.radius.max())
-        sim.move_wall("top", center)
         target = self.box.normal_stress * self.box.area
-        sim.set_wall_servo("top", target, relax=pr["servo_relax"], max_speed=pr["servo_max_speed"])
+        if not resume:
+            self.prep_loop = {}
+            self.consolidation_ok = 0
+            zmax = float(np.max(P.position[:, 2] + P.radius))
+            cap = sim.wall_index["top"]
+            center = sim.W.center[cap].copy()
+            center[2] = zmax + 0.25 * float(P.radius.max())
+            sim.move_wall("top", center)
+            sim.set_wall_servo("top", target, relax=pr["servo_relax"], max_speed=pr["servo_max_speed"])
         tol = float(pr["consolidation_tolerance"])
         ratio = float(pr["kinetic_ratio"])
-        state = {"ok": 0}
 
         def done(s):
             e = s.energies()
             ek = e[E_KT]     # free spins of frictionless spheres never decay
             load = self.cap_load()
             good = abs(load - target) <= tol * target and ek < ratio * max(e[E_N], 1e-300)
-            state["ok"] = state["ok"] + 1 if good else 0
-            return state["ok"] >= 5
+            self.consolidation_ok = self.consolidation_ok + 1 if good else 0
+            return self.consolidation_ok >= 5
         # an upper bound from the settling of a column: many wave transits
         t_max = float(pr.get("max_consolidation_time", 0.5))
         steps = max(1, int(t_max / sim.dt))
         run_phase(sim, writer, steps=steps, sample_every=max(1, min(steps // pr["samples"], int(2e-4 / sim.dt) + 1)),
                   frames=1, phase="consolidation", stop=done, extra=self.extra, progress=progress,
-                  desc="consolidation")
-        if state["ok"] < 5:
+                  desc="consolidation", on_sample=on_sample, loop=self.prep_loop)
+        if self.consolidation_ok < 5:
             raise SimulationError(f"consolidation did not converge within {t_max} s: cap load "
                                   f"{self.cap_load():.4g} N vs target {target:.4g} N; raise "
                                   "protocol.max_consolidation_time or check the servo", step=sim.step)

@@ -1,8 +1,9 @@
-"""A shear run resumed from its last shear frame (``run_shear_test(..., resume=True)``,
+"""A shear run resumed from its last checkpoint (``run_shear_test(..., resume=True)``,
 ``grainlab run --resume``, a sweep's rerun): the tiny shear box of the sweep tests (150 spheres,
 six shear frames) run once without a stop, and once stopped by Ctrl-C after its second shear
 frame, resumed and killed (its parts left, as SIGKILL leaves them) after its fourth, and resumed
-by the sweep's worker to the end. The restore is exact (the solver's own arrays, the protocol's
+by the sweep's worker to the end; once more stopped while depositing, resumed and killed while
+consolidating, and resumed to the end. The restore is exact (the solver's own arrays, the protocol's
 state, the phase's schedule), so the resumed dataset equals the uninterrupted one bit for bit:
 every sample, frame, contact and the checkpoint group."""
 import json
@@ -17,7 +18,7 @@ import pytest
 from dem_core import Scene, SceneError
 from dem_core import parts as P
 from dem_core.output.writer import RunWriter
-from dem_core.protocols.shear_resume import GROUP, RESUMING, resume_point
+from dem_core.protocols.shear_resume import GROUP, RESUMING, PrepCheckpoints, resume_point
 from dem_core.protocols.shear_run import run_shear_test
 from dem_core.runner import request_stop
 from lab.sweep.worker import run_case
@@ -186,3 +187,83 @@ def test_a_resume_that_cannot_be_exact_still_finishes_the_run(runs, monkeypatch)
     # why the exact state is stored: the other summation order alone, amplified by the flow's
     # rearrangements, moved the shear stress by 1.9 % of its peak by the end (measured)
     assert not np.array_equal(a["shear_stress"], b["shear_stress"])
+
+
+# ------------------------------------------------------------------ stopped while preparing
+def stop_in_preparation(monkeypatch, phase, checkpoints, samples, kill=False):
+    """A preparation checkpoint every third sample; ask for a stop ``samples`` samples of
+    ``phase`` after its ``checkpoints``-th checkpoint (with ``kill``, leave the parts)."""
+    seen = {"writes": 0, "after": 0}
+    write, sample = PrepCheckpoints.write, RunWriter.sample
+
+    def counting_write(self):
+        seen["writes"] += self.test.phase == phase
+        return write(self)
+
+    def count_sample(self, ph="run", extra=None):
+        if ph == phase and seen["writes"] >= checkpoints:
+            seen["after"] += 1
+            if seen["after"] == samples:
+                request_stop(signal.SIGINT)
+        return sample(self, ph, extra)
+
+    def killed(self, status="complete"):
+        self.closed = True
+        self.log.close()
+        P.release(self._lock)
+
+    monkeypatch.setattr(PrepCheckpoints, "due", lambda self: self.samples % 3 == 0)
+    monkeypatch.setattr(PrepCheckpoints, "write", counting_write)
+    monkeypatch.setattr(RunWriter, "sample", count_sample)
+    if kill:
+        monkeypatch.setattr(RunWriter, "close", killed)
+    return seen
+
+
+@pytest.fixture(scope="module")
+def prep_runs(runs):
+    """Stopped by Ctrl-C while depositing, resumed and killed while consolidating, resumed to
+    the end: against the uninterrupted run of ``runs``."""
+    cut = str(runs["dir"] / "prep.nc")
+    with pytest.MonkeyPatch.context() as mp:
+        stop_in_preparation(mp, "deposition", checkpoints=3, samples=2)
+        with pytest.raises(KeyboardInterrupt):
+            run_shear_test(scene(), cut, **QUIET)
+    with netCDF4.Dataset(cut) as nc:
+        stopped = {"status": nc.getncattr("run_status"), "groups": sorted(nc.groups),
+                   "phase": json.loads(nc.groups[GROUP].getncattr("protocol"))["phase"],
+                   "n_time": int(nc.groups[GROUP].getncattr("n_time")), "rows": len(nc.dimensions["time"])}
+    lines = []
+    with pytest.MonkeyPatch.context() as mp:
+        stop_in_preparation(mp, "consolidation", checkpoints=2, samples=2, kill=True)
+        with pytest.raises(KeyboardInterrupt):
+            run_shear_test(scene(), cut, resume=True, progress=False, log=lines.append)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(PrepCheckpoints, "due", lambda self: self.samples % 3 == 0)
+        run_shear_test(scene(), cut, resume=True, progress=False, log=lines.append)
+    return {"cut": cut, "stopped": stopped, "lines": lines}
+
+
+def test_a_run_stopped_while_preparing_kept_a_checkpoint_of_that_phase(prep_runs):
+    st = prep_runs["stopped"]
+    assert st["status"].startswith("interrupted at step") and "phase deposition" in st["status"]
+    assert st["groups"] == [GROUP] and st["phase"] == "deposition"     # no consolidated sample yet
+    assert st["rows"] - st["n_time"] == 2          # the samples after the checkpoint, dropped on resume
+    for phase in ("deposition", "consolidation"):
+        line = [x for x in prep_runs["lines"] if x.startswith(f"{phase} resumed from the shear checkpoint")]
+        assert len(line) == 1 and "bit for bit" in line[0] and "not bit for bit" not in line[0], prep_runs["lines"]
+
+
+def test_a_run_resumed_in_deposition_and_consolidation_equals_the_uninterrupted_one(runs, prep_runs):
+    """Every sample, frame, contact and the consolidation checkpoint, bit for bit: the restored
+    contact table keeps the preparation friction, the consolidation its count of good samples
+    and its servo, and each resumed phase asks its stop condition of the checkpointed sample
+    first, as the uninterrupted run did."""
+    a, b = contents(runs["whole"]), contents(prep_runs["cut"])
+    names = sorted(k for k in a if k not in ("groups", "attrs"))
+    assert names == sorted(k for k in b if k not in ("groups", "attrs"))
+    assert [k for k in names if not np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f")] == []
+    assert b["groups"] == ["checkpoint"] and b["attrs"]["run_status"] == "complete"
+    assert len(json.loads(b["attrs"]["resumed_at_steps"])) == 2
+    s0, s1 = json.loads(a["attrs"]["summary"]), json.loads(b["attrs"]["summary"])
+    assert {k: v for k, v in s0.items() if "seconds" not in k} == {k: v for k, v in s1.items() if "seconds" not in k}
