@@ -33,6 +33,13 @@ def scene(extra=()):
     return Scene.from_toml(DEMO, overrides=RESUME + list(extra))
 
 
+def killed(self, status="complete"):
+    """``RunWriter.close`` as SIGKILL leaves a run: nothing consolidated, the parts left."""
+    self.closed = True
+    self.log.close()
+    P.release(self._lock)
+
+
 def stop_after(monkeypatch, frames, samples, kill=False):
     """Ask for a stop (as Ctrl-C does) ``samples`` samples after the ``frames``-th shear frame of
     the next run; with ``kill``, the writer leaves its parts unconsolidated, as SIGKILL would."""
@@ -49,11 +56,6 @@ def stop_after(monkeypatch, frames, samples, kill=False):
             if seen["after"] == samples:
                 request_stop(signal.SIGINT)
         return sample(self, phase, extra)
-
-    def killed(self, status="complete"):
-        self.closed = True
-        self.log.close()
-        P.release(self._lock)
 
     monkeypatch.setattr(RunWriter, "frame", count_frame)
     monkeypatch.setattr(RunWriter, "sample", count_sample)
@@ -206,11 +208,6 @@ def stop_in_preparation(monkeypatch, phase, checkpoints, samples, kill=False):
             if seen["after"] == samples:
                 request_stop(signal.SIGINT)
         return sample(self, ph, extra)
-
-    def killed(self, status="complete"):
-        self.closed = True
-        self.log.close()
-        P.release(self._lock)
 
     monkeypatch.setattr(PrepCheckpoints, "due", lambda self: self.samples % 3 == 0)
     monkeypatch.setattr(PrepCheckpoints, "write", counting_write)
