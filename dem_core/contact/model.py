@@ -20,7 +20,7 @@ from .columns import (D_APPROACH, D_I, D_J, D_MAX_OVERLAP, L_FRICTION,
                       P_DT, P_E, P_G, P_MU, P_MUR, R_OVERLAP, S_CONTACTS,
                       S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_MAX_OVERLAP, S_SLIDING,
                       S_WALL_CONTACTS, TANGENTIAL_MODELS, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC)  # noqa: F401 - the pass's columns, imported from here
-from .pair import _add_share, _add_wall_share, _make_pair, _record
+from .pair import _add_share, _add_wall_share, _make_pair, _record, _row_scratch
 from .spec import ContactSpec
 from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_tangent_stiffness
@@ -125,6 +125,10 @@ def build_contact_pass(spec: ContactSpec):
             max_j = -1
             max_app = 0.0
             # ---------------------------------------------------------- sphere-sphere
+            # each row in two sweeps: the first lists, with no branch on the distance test, the
+            # slots that need work (touching, or touching until this step), the second works
+            # them in the row's order (the same sums in the same order)
+            work_slot, work_dist2 = _row_scratch(row_start, chunk_lo[c], chunk_hi[c])
             for i in range(chunk_lo[c], chunk_hi[c]):
                 xi = position[i, 0]
                 yi = position[i, 1]
@@ -143,14 +147,32 @@ def build_contact_pass(spec: ContactSpec):
                 e_td = 0.0
                 e_fr = 0.0
                 e_sep = 0.0
+                n_work = 0
                 for p in range(row_start[i], row_start[i + 1]):
+                    j = pair_j[p]
+                    dx = xi - position[j, 0]
+                    dy = yi - position[j, 1]
+                    dz = zi - position[j, 2]
+                    sum_r = ri + radius[j]
+                    dist2 = dx * dx + dy * dy + dz * dz
+                    needed = not dist2 >= sum_r * sum_r
+                    if TRACK:
+                        needed = needed | (touch[p] != 0)
+                    if record:
+                        if not needed:
+                            rec[p, R_OVERLAP] = -1.0
+                    work_slot[n_work] = p
+                    work_dist2[n_work] = dist2
+                    n_work += 1 if needed else 0
+                for w_k in range(n_work):
+                    p = work_slot[w_k]
+                    dist2 = work_dist2[w_k]
                     j = pair_j[p]
                     dx = xi - position[j, 0]
                     dy = yi - position[j, 1]
                     dz = zi - position[j, 2]
                     rj = radius[j]
                     sum_r = ri + rj
-                    dist2 = dx * dx + dy * dy + dz * dz
                     if dist2 >= sum_r * sum_r:
                         if TRACK:
                             if touch[p]:

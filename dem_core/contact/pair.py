@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
 from numba import njit
 
 from .._config import KERNEL
@@ -188,3 +189,14 @@ def _add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
     wacc[w, W_DISS + L_TANGENTIAL_DAMPING] += d_td
     wacc[w, W_DISS + L_FRICTION] += d_fr
     wacc[w, W_DISS + L_SEPARATION] += released
+
+
+@njit(inline="always", **KERNEL)
+def _row_scratch(row_start, lo, hi):
+    """Scratch for the two sweeps of a row of particles [lo, hi): slot indices and squared
+    distances, as long as the longest row."""
+    longest = 0
+    for i in range(lo, hi):
+        if row_start[i + 1] - row_start[i] > longest:
+            longest = row_start[i + 1] - row_start[i]
+    return np.empty(longest, np.int64), np.empty(longest, np.float64)
