@@ -204,7 +204,6 @@ def transfer_wall_history(order, old_wpair_i, old_wpair_w, old_hist, old_touch, 
                           new_wpair_i, new_wpair_w, new_hist, new_touch, n_new):
     """Carry particle-wall history over a rebuild; wall pairs are keyed by (old particle, wall)."""
     ncol = new_hist.shape[1]
-    n_particle = order.shape[0]
     nwall_max = 0
     for k in range(n_old):
         if old_wpair_w[k] + 1 > nwall_max:

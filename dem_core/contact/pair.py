@@ -194,7 +194,9 @@ def _add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
 @njit(inline="always", **KERNEL)
 def _row_scratch(row_start, lo, hi):
     """Scratch for the two sweeps of a row of particles [lo, hi): slot indices and squared
-    distances, as long as the longest row."""
+    distances, as long as the longest row. Allocated per chunk and step on purpose (two small
+    allocations against a 3 ms step): rows of a scratch preallocated with the Verlet list ran at
+    0.92 and 0.93 x this in two lockstep runs (reports/bench/notes.md)."""
     longest = 0
     for i in range(lo, hi):
         if row_start[i + 1] - row_start[i] > longest:
