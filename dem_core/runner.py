@@ -102,7 +102,6 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
         return done + finish(loop["recorded"])
     bar = tqdm(total=steps, initial=done, desc=desc or phase, unit="step", unit_scale=True, dynamic_ncols=True,
                disable=not progress, file=sys.stderr, mininterval=0.5)
-    k = 0
     last_post = 0.0
     from .errors import SimulationError as _SimErr
 
@@ -154,7 +153,6 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
                 bar.set_postfix_str(f"t={sim.time:.4g}s R={rel:.1e} ov={e['max_overlap_ratio']:.1e}",
                                     refresh=False)
                 last_post = now
-            k += 1
             if stop is not None and stop(sim):
                 done += finish(record)
                 break

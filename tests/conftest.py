@@ -48,7 +48,7 @@ FILES = {
     "tests/integration/test_postprocess.py": (1, 122),
     "tests/cuda/test_cuda_path.py": (1, 122),
     "tests/integration/test_interruptions.py": (1, 105),
-    "tests/integration/test_shear_resume.py": (1, 78),
+    "tests/integration/test_shear_resume.py": (1, 150),
     "tests/integration/test_bad_input.py": (1, 76),
     "tests/integration/test_bench.py": (1, 66),
     "tests/unit/test_contact_registry.py": (1, 43),

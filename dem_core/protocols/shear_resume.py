@@ -191,23 +191,14 @@ def layout_change(sim, ck) -> str:
             "reorders the force sums, and round-off grows as a granular flow lets it")
 
 
-class ShearCheckpoints:
-    """The shear phase's ``on_sample``: the shear checkpoint, at every shear frame (every
-    twentieth of the phase when it has none)."""
+class _Checkpoints:
+    """A phase's ``on_sample`` that writes the shear checkpoint (``write``); the subclasses say when."""
 
     def __init__(self, writer, test, key, settings, clock):
         self.writer, self.test, self.key, self.clock = writer, test, key, clock
         self.settings = json.dumps(settings)
         self.hash = settings_hash(settings)
-        self.frames = writer.n_frame
         self.samples = 0
-
-    def __call__(self, sim, extra) -> None:
-        self.samples += 1
-        every = max(1, -(-self.test.shear_loop["n_samples"] // 20))
-        if self.writer.n_frame > self.frames or (not self.test.shear_run["frames"] and self.samples % every == 0):
-            self.frames = self.writer.n_frame
-            self.write()
 
     def write(self) -> None:
         """Store the checkpoint now (replacing the one before)."""
@@ -225,7 +216,23 @@ class ShearCheckpoints:
                            n_time=w.n_time, n_frame=w.n_frame, n_contact=w.n_contact, elapsed=json.dumps(elapsed))
 
 
-class PrepCheckpoints(ShearCheckpoints):
+class ShearCheckpoints(_Checkpoints):
+    """The shear phase's ``on_sample``: the shear checkpoint, at every shear frame (every
+    twentieth of the phase when it has none)."""
+
+    def __init__(self, writer, test, key, settings, clock):
+        super().__init__(writer, test, key, settings, clock)
+        self.frames = writer.n_frame
+
+    def __call__(self, sim, extra) -> None:
+        self.samples += 1
+        every = max(1, -(-self.test.shear_loop["n_samples"] // 20))
+        if self.writer.n_frame > self.frames or (not self.test.shear_run["frames"] and self.samples % every == 0):
+            self.frames = self.writer.n_frame
+            self.write()
+
+
+class PrepCheckpoints(_Checkpoints):
     """The preparation phases' ``on_sample`` (deposition and consolidation): the shear
     checkpoint after the first sample at least ``INTERVAL`` seconds of wall time after the one
     before (or after the preparation began). Both phases end when the sample has settled, long
