@@ -78,8 +78,16 @@ def register(subparsers):
                         "after round, in fresh processes; prints both medians and the ratio, written to "
                         "reports/bench/against.md and against.json (dense_11700 unless --state; "
                         "--threads and --ledger take their first value)")
+    p.add_argument("--shear", default=None, metavar="DATASET",
+                   help="instead of the throughput benchmark: the start of the shear phase of a complete "
+                        "shear-box run, re-run from its consolidated sample with its own scene, at each "
+                        "--threads count alternately in fresh processes (--rounds, default 3; "
+                        "--shear-steps steps each); steps/s, speed-up and the projected shear time, "
+                        "written to reports/bench/shear_threads.md and shear_threads.json")
+    p.add_argument("--shear-steps", type=int, default=25000, metavar="N",
+                   help="with --shear: shear steps per timed process (default 25000)")
     p.add_argument("--rounds", type=int, default=5, metavar="N",
-                   help="with --against: alternating rounds (default 5)")
+                   help="with --against: alternating rounds (default 5; with --shear: 3)")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="with --speed-vs-error: cases run at once (default 1, so that wall times compare)")
     p.add_argument("-o", "--out", default=None, metavar="DIR",
@@ -252,6 +260,34 @@ def cmd_against(args):
     return 0
 
 
+def cmd_shear_threads(args):
+    import os
+
+    from dem_core.checks import output_folder
+    from lab.bench import shear_threads
+
+    prog = f"grainlab bench --shear {args.shear}"
+    rounds = 3 if args.rounds == 5 else args.rounds
+    if rounds < 1 or args.shear_steps < 1 or not args.threads or min(args.threads) < 1:
+        print(f"{prog}: --rounds, --shear-steps and --threads must be positive", file=sys.stderr)
+        return 2
+    if not os.path.isfile(args.shear):
+        print(f"{prog}: no such file", file=sys.stderr)
+        return 2
+    out_dir = output_folder(args.out or os.path.join("reports", "bench"), "the shear-state benchmark")
+    try:
+        out = shear_threads.run(args.shear, threads=args.threads, rounds=rounds, steps=args.shear_steps)
+    except (ValueError, KeyError, RuntimeError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    command = prog + (" --threads " + ",".join(map(str, args.threads)) if args.threads != [1, 2] else "")
+    command += (f" --rounds {rounds}" if rounds != 3 else "") + (
+        f" --shear-steps {args.shear_steps}" if args.shear_steps != 25000 else "")
+    out["command"] = command
+    _write_report(out_dir, "shear_threads", out, shear_threads.render(out, command))
+    return 0
+
+
 def cmd_device(args):
     """``--device cuda``: the device against the CPU path of this commit (``lab.bench.device``)."""
     from lab.bench import device
@@ -277,6 +313,8 @@ def cmd_bench(args):
         return cmd_peer(args)
     if args.against:
         return cmd_against(args)
+    if args.shear:
+        return cmd_shear_threads(args)
     if getattr(args, "device", None) == "cuda":
         return cmd_device(args)
 

@@ -201,3 +201,69 @@ def test_a_tree_is_timed_in_its_own_process(tmp_path):
     state = _state_file(tmp_path / "s.csv", n=120)
     got = lockstep.time_tree(str(REPO), str(state), warmup=5, steps=20, repeats=1)
     assert got["particles"] == 120 and got["rate"] > 0
+
+
+def _shear_dataset(path, kind="shear_box", checkpoint=True):
+    """A stand-in for a complete shear-box run: the attributes ``lab.bench.shear_threads`` reads."""
+    import json
+
+    import netCDF4
+
+    with netCDF4.Dataset(path, "w") as d:
+        d.setncatts({"scene_kind": kind, "title": "stand-in", "n_particle": 11700, "shear_dt": 1.0e-7,
+                     "shear_speed": 0.03, "target_displacement": 0.003, "threads": 2,
+                     "scene_toml": "[protocol]\nshear_samples = 1000\n",
+                     "summary": json.dumps({"coordination_number": 4.9, "porosity": 0.41,
+                                            "shear_seconds": 3600.0})})
+        if checkpoint:
+            d.createGroup("checkpoint")
+    return path
+
+
+def test_shear_state_bench_alternates_and_projects_the_shear_time(tmp_path):
+    """``--shear``: thread counts alternate round by round (the order swapping each round); the
+    medians, the speed-up over the first count and the shear phase projected from them (its
+    steps over the median rate) are what the stand-in processes measured."""
+    from lab.bench import shear_threads
+
+    data = _shear_dataset(tmp_path / "run.nc")
+    rates = {1: iter([200.0, 100.0, 300.0]), 2: iter([400.0, 360.0, 500.0])}
+    calls = []
+
+    def fake(scene_file, dataset, threads, facts, steps, work):
+        calls.append(threads)
+        with open(scene_file) as fh:
+            assert "shear_samples = 1000" in fh.read()       # the run's own scene
+        return {"threads": threads, "steps": steps, "solver_seconds": 1.0,
+                "steps_per_s": next(rates[threads]), "threading_layer": "omp"}
+
+    out = shear_threads.run(data, threads=[1, 2], rounds=3, steps=500, log=lambda *a: None, timer=fake)
+    assert calls == [1, 2, 2, 1, 1, 2]
+    one, two = out["results"]["1"], out["results"]["2"]
+    assert one["median"] == 200.0 and two["median"] == 400.0 and two["speedup"] == 2.0
+    assert out["facts"]["shear_steps"] == 1_000_000           # 3 mm at 30 mm/s and dt = 1e-7 s
+    assert abs(one["projected_shear_minutes"] - 1_000_000 / 200.0 / 60.0) < 1e-9
+    assert one["particle_steps_per_s"] == 200.0 * 11700
+    text = shear_threads.render(out, "grainlab bench --shear run.nc")
+    assert "| 2 (omp) | 400.0 | 4.68 | 2.00 | 41.7 |" in text and "60.0 min" in text
+
+
+def test_shear_state_bench_runs_the_first_steps_at_the_runs_sample_interval(tmp_path):
+    """One process runs ``steps`` shear steps (the displacement they cover at the run's speed
+    and dt) with the run's samples per step, from its consolidated sample; a dataset that is no
+    shear-box run, or has no consolidated sample, is refused by name."""
+    import pytest
+
+    from lab.bench import shear_threads
+
+    facts = shear_threads.dataset_facts(_shear_dataset(tmp_path / "run.nc"))
+    args = shear_threads.run_arguments("scene.toml", "run.nc", "o.nc", 2, facts, 20000)
+    sets = dict(a.split("=", 1) for a in args[args.index("--set"):] if "=" in a)
+    assert abs(float(sets["protocol.target_displacement"]) - 20000 * 0.03 * 1e-7) < 1e-15
+    assert sets["protocol.shear_samples"] == "20"            # 1000 samples per 1e6 steps
+    assert args[:2] == ["run", "scene.toml"] and args[args.index("--threads") + 1] == "2"
+    assert args[args.index("--from") + 1].endswith("run.nc")
+    for bad in (_shear_dataset(tmp_path / "pour.nc", kind="pour"),
+                _shear_dataset(tmp_path / "nock.nc", checkpoint=False)):
+        with pytest.raises(ValueError, match=bad.name):
+            shear_threads.dataset_facts(bad)
