@@ -125,15 +125,21 @@ def run(dataset, threads=(1, 2), rounds=3, steps=STEPS, log=print, timer=time_sh
         first = entry["median"] if first is None else first
         entry["speedup"] = entry["median"] / first
     facts.pop("scene_toml")
+    from .machine import git_state, machine_info
+
+    info = machine_info()
     return {"dataset": os.path.basename(os.fspath(dataset)), "facts": facts, "threads": counts,
-            "rounds": rounds, "steps": steps, "results": res}
+            "rounds": rounds, "steps": steps, "results": res, "git": git_state(),
+            "machine": {k: info.get(k) for k in ("cpu_model", "usable_cpus", "numba")}}
 
 
 def render(out, command) -> str:
     """The result as markdown."""
     f = out["facts"]
     lines = [f"# Thread scaling on a shear state: {out['dataset']}", "",
-             f"`{command}`", "",
+             f"`{command}`" + (f"; grainlab git {out['git']['revision']}" if out.get("git") else "")
+             + (f"; {out['machine']['cpu_model']}, {out['machine']['usable_cpus']} usable cores"
+                if out.get("machine") else ""), "",
              f"{f['title']}: {f['particles']} spheres, coordination number {f['coordination_number']:.2f}, "
              f"porosity {f['porosity']:.3f}; the first {out['steps']} of the shear phase's {f['shear_steps']} "
              f"steps (dt = {f['dt']:.4g} s, {f['shear_speed'] * 1e3:.2f} mm/s), from the run's consolidated "
