@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -76,10 +77,8 @@ def time_shear(scene_file, dataset, threads, facts, steps=STEPS, work=None) -> d
 
     work = work or tempfile.mkdtemp(prefix="grainlab-shear-bench-")
     out = os.path.join(work, f"shear_{threads}.nc")
-    for leftover in (out, out + ".parts"):
+    for leftover in (out, out + ".parts"):           # the previous round's run of this count
         if os.path.isdir(leftover):
-            import shutil
-
             shutil.rmtree(leftover)
         elif os.path.exists(leftover):
             os.remove(leftover)
@@ -108,14 +107,17 @@ def run(dataset, threads=(1, 2), rounds=3, steps=STEPS, log=print, timer=time_sh
         fh.write(facts["scene_toml"])
     counts = list(threads)
     res = {str(t): {"rates": []} for t in counts}
-    for r in range(rounds):
-        for t in (counts if r % 2 == 0 else counts[::-1]):
-            got = timer(scene_file, dataset, t, facts, steps=steps, work=work)
-            res[str(t)]["rates"].append(got["steps_per_s"])
-            res[str(t)]["threads_ran"] = got["threads"]
-            res[str(t)]["threading_layer"] = got["threading_layer"]
-            log(f"round {r + 1}/{rounds}: {t} thread(s) {got['steps_per_s']:8.1f} steps/s "
-                f"({got['steps']} steps in {got['solver_seconds']:.1f} s)")
+    try:
+        for r in range(rounds):
+            for t in (counts if r % 2 == 0 else counts[::-1]):
+                got = timer(scene_file, dataset, t, facts, steps=steps, work=work)
+                res[str(t)]["rates"].append(got["steps_per_s"])
+                res[str(t)]["threads_ran"] = got["threads"]
+                res[str(t)]["threading_layer"] = got["threading_layer"]
+                log(f"round {r + 1}/{rounds}: {t} thread(s) {got['steps_per_s']:8.1f} steps/s "
+                    f"({got['steps']} steps in {got['solver_seconds']:.1f} s)")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)     # the scene and the timed runs' datasets
     first = None
     for t in counts:
         entry = res[str(t)]

@@ -1,5 +1,6 @@
 """Smoke test of the throughput benchmark harness (structure only, no timing assertions)."""
 import json
+import os
 
 import numpy as np
 import pytest
@@ -228,10 +229,11 @@ def test_shear_state_bench_alternates_and_projects_the_shear_time(tmp_path):
 
     data = _shear_dataset(tmp_path / "run.nc")
     rates = {1: iter([200.0, 100.0, 300.0]), 2: iter([400.0, 360.0, 500.0])}
-    calls = []
+    calls, folders = [], set()
 
     def fake(scene_file, dataset, threads, facts, steps, work):
         calls.append(threads)
+        folders.add(work)
         with open(scene_file) as fh:
             assert "shear_samples = 1000" in fh.read()       # the run's own scene
         return {"threads": threads, "steps": steps, "solver_seconds": 1.0,
@@ -239,6 +241,7 @@ def test_shear_state_bench_alternates_and_projects_the_shear_time(tmp_path):
 
     out = shear_threads.run(data, threads=[1, 2], rounds=3, steps=500, log=lambda *a: None, timer=fake)
     assert calls == [1, 2, 2, 1, 1, 2]
+    assert len(folders) == 1 and not any(os.path.exists(f) for f in folders)   # removed afterwards
     one, two = out["results"]["1"], out["results"]["2"]
     assert one["median"] == 200.0 and two["median"] == 400.0 and two["speedup"] == 2.0
     assert out["facts"]["shear_steps"] == 1_000_000           # 3 mm at 30 mm/s and dt = 1e-7 s
