@@ -36,19 +36,18 @@ def dataset_facts(dataset) -> dict:
     summary = json.loads(attrs.get("summary", "{}"))
     dt, speed, target = float(attrs["shear_dt"]), float(attrs["shear_speed"]), float(attrs["target_displacement"])
     shear_steps = int(round(target / (speed * dt)))
-    scene = {}
-    samples = 0
-    try:
-        from dem_core.scene_schema import tomllib
+    from dem_core.scene_schema import tomllib
+    from dem_core.scenes.shear_box import PROTOCOL_DEFAULTS
 
-        scene = tomllib.loads(attrs["scene_toml"])
-        samples = int(scene.get("protocol", {}).get("shear_samples", 0))
-    except Exception:  # noqa: BLE001 - an unreadable scene: the sample interval falls back
-        pass
+    try:
+        scene = tomllib.loads(str(attrs["scene_toml"]))
+    except (KeyError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{dataset}: its scene (attribute scene_toml) cannot be read: {exc}") from exc
+    samples = int(scene.get("protocol", {}).get("shear_samples", PROTOCOL_DEFAULTS["shear_samples"]))
     return {"scene_toml": str(attrs["scene_toml"]), "title": str(attrs.get("title", "")),
             "particles": int(attrs["n_particle"]), "dt": dt, "shear_speed": speed,
             "target_displacement": target, "shear_steps": shear_steps,
-            "shear_samples": samples or 1000,
+            "shear_samples": samples,
             "coordination_number": _number(summary.get("coordination_number", attrs.get("coordination_number"))),
             "porosity": _number(summary.get("porosity", attrs.get("porosity"))),
             "recorded_threads": _number(attrs.get("threads")),
@@ -152,7 +151,9 @@ def render(out, command) -> str:
     for t in out["threads"]:
         e = out["results"][str(t)]
         rates = ", ".join(f"{r:.1f}" for r in e["rates"])
-        lines.append(f"| {t} ({e.get('threading_layer', '?')}) | {e['median']:.1f} | "
+        ran = e.get("threads_ran", t)
+        label = f"{t} ({e.get('threading_layer', '?')}" + (f", ran {ran}" if ran != t else "") + ")"
+        lines.append(f"| {label} | {e['median']:.1f} | "
                      f"{e['particle_steps_per_s'] / 1e6:.2f} | {e['speedup']:.2f} | "
                      f"{e['projected_shear_minutes']:.1f} | {rates} |")
     if f.get("recorded_shear_seconds"):

@@ -266,7 +266,12 @@ def test_shear_state_bench_runs_the_first_steps_at_the_runs_sample_interval(tmp_
     assert sets["protocol.shear_samples"] == "20"            # 1000 samples per 1e6 steps
     assert args[:2] == ["run", "scene.toml"] and args[args.index("--threads") + 1] == "2"
     assert args[args.index("--from") + 1].endswith("run.nc")
-    for bad in (_shear_dataset(tmp_path / "pour.nc", kind="pour"),
+    import netCDF4
+
+    broken = _shear_dataset(tmp_path / "broken.nc")
+    with netCDF4.Dataset(broken, "a") as d:
+        d.setncattr("scene_toml", "[protocol\n")
+    for bad in (broken, _shear_dataset(tmp_path / "pour.nc", kind="pour"),
                 _shear_dataset(tmp_path / "nock.nc", checkpoint=False)):
         with pytest.raises(ValueError, match=bad.name):
             shear_threads.dataset_facts(bad)
