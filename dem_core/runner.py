@@ -39,13 +39,15 @@ def _check_stop() -> None:
 
 def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None, frames=0,
               phase="run", stop=None, extra=None, progress=True, desc=None, max_duration=None,
-              on_sample=None, loop=None):
+              on_sample=None, loop=None, frame_fractions=()):
     """Advance ``sim`` by ``duration`` [s] (or ``steps``) or until ``stop(sim)`` is true.
 
     sample_every : steps between time samples (default: 1/500 of the phase); with
         ``duration``, the same share of the phase in simulated time, so that a time step that
         changes during the phase (``simulation.courant = "auto"``) keeps the sampling in time
     frames : number of frames (snapshots with contacts) spread over the phase
+    frame_fractions : fractions of the phase (0 < f < 1) at which to write a frame as well, at
+        the sample nearest each (the shear box's u = 2.5 mm, the paper's snapshot)
     stop : callable checked at every sample; with it, ``max_duration`` [s] bounds the phase
     extra : callable(sim) -> dict of extra time series for the writer
     loop : a dict in which the phase keeps its schedule (steps, end time, sample spacing, steps
@@ -83,6 +85,7 @@ def run_phase(sim, writer=None, *, duration=None, steps=None, sample_every=None,
         frame_at = set()
         if frames:
             frame_at = {min(n_samples - 1, round((k + 1) * n_samples / frames) - 1) for k in range(int(frames))}
+            frame_at |= {min(n_samples - 1, max(0, round(f * n_samples) - 1)) for f in frame_fractions}
         done = 0
         start = sim.time
     if loop is not None:

@@ -8,6 +8,8 @@ import os
 
 import numpy as np
 
+from dem_core.scenes.shear_names import PAPER_SNAPSHOT_DISPLACEMENT as PAPER_SNAPSHOT_U
+
 from . import plots as P
 
 
@@ -37,8 +39,6 @@ class _Writer:
         return path
 
 
-#: the shear displacement of the paper's energy snapshots (Fig. 9 and 14) [m]
-PAPER_SNAPSHOT_U = 2.5e-3
 
 
 def _paper_snapshot(ds, shear_frames, default):

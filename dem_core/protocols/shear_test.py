@@ -21,7 +21,7 @@ from ..errors import SceneError, SimulationError
 from ..ledger import E_KT, E_N
 from ..runner import run_phase
 from ..scenes.shear_box import LOWER_WALLS, UPPER_WALLS, ShearBox
-from ..scenes.shear_names import FORMULA5_LOWER, FORMULA5_UPPER
+from ..scenes.shear_names import FORMULA5_LOWER, FORMULA5_UPPER, PAPER_SNAPSHOT_DISPLACEMENT
 
 
 class ShearTest:
@@ -268,7 +268,8 @@ class ShearTest:
             return old_extra(s)
 
         run_phase(sim, writer, steps=None if sim.auto_courant else run["steps"], duration=run["duration"],
-                  sample_every=run["sample_every"], frames=run["frames"], phase="shear",
+                  sample_every=run["sample_every"], frames=run["frames"],
+                  frame_fractions=run.get("frame_fractions", ()), phase="shear",
                   extra=extra, progress=progress, desc="shear", on_sample=on_sample, loop=self.shear_loop)
         for name in UPPER_WALLS:
             sim.fix_wall(name)
@@ -312,8 +313,11 @@ class ShearTest:
         duration = self.box.target_displacement / v
         # enough steps to reach the target (rounding down would stop one step short of it)
         steps = max(1, int(np.ceil(duration / sim.dt * (1.0 - 1e-12))))
+        # a frame at the paper's snapshot (u = 2.5 mm) too, when the shear passes it
+        snapshot = PAPER_SNAPSHOT_DISPLACEMENT / self.box.target_displacement
         self.shear_run = {"steps": steps, "duration": duration, "sample_every": max(1, steps // int(pr["shear_samples"])),
-                          "frames": int(pr["frames"])}
+                          "frames": int(pr["frames"]),
+                          "frame_fractions": [snapshot] if int(pr["frames"]) and snapshot < 1.0 else []}
         self.shear_loop = {}
         self.log(f"shearing at {v * 1e3:.4g} mm/s (inertial number {inertial:.2e}) to u = "
                  f"{self.box.target_displacement * 1e3:.3g} mm: {steps} steps of {sim.time_step_text()}")

@@ -14,6 +14,10 @@ terms add up to F_st and F_sb exactly; the label names the dominant component (n
 left and right walls, friction for the others), and the pure normal / tangential split of every
 wall is in ``wall_force_normal`` and ``wall_force_tangential``.
 """
+#: the shear displacement of the paper's energy snapshots (Fig. 9 and 14) [m]: the shear phase
+#: writes a frame there, and the reports draw their maps from it
+PAPER_SNAPSHOT_DISPLACEMENT = 2.5e-3
+
 FORMULA5_UPPER = {  # term: (walls of the piece, sign in F_st); term = sign * Fx(piece)
     "F_ntl": (("upper_left", "rim_upper"), +1), "F_ntr": (("upper_right",), -1),
     "F_tt": (("top",), -1), "F_ttf": (("upper_front",), -1), "F_ttr": (("upper_rear",), -1),
