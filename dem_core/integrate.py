@@ -11,24 +11,7 @@ second order with damping (a lagged v(n+1/2) would make it first order). The rel
 displacement of a contact over a step is exactly v(n+1/2) dt, so the tangential springs are
 incremented with v(n+1/2).
 
-Time step, two rules (``simulation.time_step_rule``), each with its own Courant number C:
-
-- ``"rayleigh"`` (the default): dt = C * min_i T_R,i with the Rayleigh time
-  T_R = pi R sqrt(rho/G)/(0.1631 nu + 0.8766) (``materials.rayleigh_time``). The usual
-  dimensionally sound choice for Hertz contacts (Thornton; Li, Xu & Thornton 2005; EDEM and PFC
-  use it): it depends on the material and size only and bounds the period of the stiffest
-  contact mode in dense packings at moderate loads. C = 1 is the accepted upper limit of
-  stability; grainlab refuses a time step above one Rayleigh time.
-- ``"paper"``: the paper's Formula 4 as written, dt = C * min_i sqrt(m_i / Kn_i), with m_i the
-  mass of particle i and Kn_i = 4/3 E* sqrt(R*) of Formula 1 for a contact of i with a particle
-  like itself (E* of its material with itself, R* = R_i / 2). Kn has units N/m^1.5, so the
-  square root is not a time; it is evaluated literally, the SI number of Kn taken as if it were
-  N/m. For chrome-steel spheres of R = 0.992 mm it is 9.9e-8 s = 0.093 T_R: the paper's C = 1.0
-  is a Rayleigh C of 0.093 and its C = 0.1 one of 0.0093.
-
-Every Courant number a scene gives (``simulation.courant``, ``simulation.max_courant``, the
-shear box's ``protocol.preparation_courant``) is read in the scene's rule; the solver keeps the
-Rayleigh C internally and every dataset and report states C in both definitions.
+The time step and its two rules are in ``time_step``.
 """
 from __future__ import annotations
 
@@ -49,9 +32,6 @@ K_ROLL, K_VMAX2, K_IMAX = 3, 4, 5
 N_KIN = 6
 PP_ROLL = _ledger.PARTICLE_DISSIPATION.index(_ledger.D_R)
 
-COURANT_LIMIT = 1.0
-# the Courant number of a scene that gives none (simulation.courant), in the scene's rule
-DEFAULT_COURANT = 0.2
 _PAR = dict(LEAF, parallel=True)
 
 
@@ -111,6 +91,28 @@ def opening_kick_drift_serial(position, velocity, velocity_pred, spin, spin_pred
 
 
 @njit(**LEAF)
+def _rolling_step(i, spin, torque, roll_torque, roll_strength, inertia, ii, dt, initial,
+                  dissipation):
+    """Particle i's rolling-friction torque at the step's end (the projection of its full-step
+    spin, ``contact.rolling``), stored in ``roll_torque``; returns the work of the rolling
+    torques over the step (zero on the ``initial`` call), booked into i's share too [J]."""
+    wtx = spin[i, 0] + dt * torque[i, 0] * ii
+    wty = spin[i, 1] + dt * torque[i, 1] * ii
+    wtz = spin[i, 2] + dt * torque[i, 2] * ii
+    _, _, _, mx, my, mz = rolling_projection(wtx, wty, wtz, roll_strength[i], inertia[i], dt)
+    d = 0.0
+    if not initial:
+        d = -0.5 * ((roll_torque[i, 0] + mx) * spin[i, 0]
+                    + (roll_torque[i, 1] + my) * spin[i, 1]
+                    + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
+        dissipation[0, i, PP_ROLL] += d
+    roll_torque[i, 0] = mx
+    roll_torque[i, 1] = my
+    roll_torque[i, 2] = mz
+    return d
+
+
+@njit(**LEAF)
 def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_strength, mass,
                  inv_mass, inertia, inv_inertia, gravity, dt, rolling, initial, sample,
                  chunk_lo, chunk_hi, partial, dissipation):
@@ -126,20 +128,8 @@ def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_s
         im = inv_mass[i]
         ii = inv_inertia[i]
         if rolling:
-            wtx = spin[i, 0] + dt * torque[i, 0] * ii
-            wty = spin[i, 1] + dt * torque[i, 1] * ii
-            wtz = spin[i, 2] + dt * torque[i, 2] * ii
-            _, _, _, mx, my, mz = rolling_projection(wtx, wty, wtz, roll_strength[i],
-                                                     inertia[i], dt)
-            if not initial:
-                d = -0.5 * ((roll_torque[i, 0] + mx) * spin[i, 0]
-                            + (roll_torque[i, 1] + my) * spin[i, 1]
-                            + (roll_torque[i, 2] + mz) * spin[i, 2]) * dt
-                d_roll += d
-                dissipation[0, i, PP_ROLL] += d
-            roll_torque[i, 0] = mx
-            roll_torque[i, 1] = my
-            roll_torque[i, 2] = mz
+            d_roll += _rolling_step(i, spin, torque, roll_torque, roll_strength, inertia, ii, dt,
+                                    initial, dissipation)
         if not initial:
             for k in range(3):
                 velocity[i, k] += half * (force[i, k] * im + gravity[k])
@@ -192,6 +182,83 @@ def closing_kick_serial(position, velocity, spin, force, torque, roll_torque, ro
                      chunk_lo, chunk_hi, partial, dissipation)
 
 
+@njit(**LEAF)
+def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                      roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia, gravity,
+                      dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp, dissipation):
+    """The closing half kick of a step and the opening half kick and drift of the next, in one
+    sweep over chunk c's particles (the same arithmetic as ``_close_chunk`` then
+    ``_open_chunk``; no sample sums: a sample step closes on its own)."""
+    half = 0.5 * dt
+    d_roll = 0.0
+    vmax2 = 0.0
+    imax = -1
+    worst = 0.0
+    for i in range(chunk_lo[c], chunk_hi[c]):
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        if rolling:
+            d_roll += _rolling_step(i, spin, torque, roll_torque, roll_strength, inertia, ii, dt,
+                                    False, dissipation)
+        v2 = 0.0
+        d2 = 0.0
+        for k in range(3):
+            a = force[i, k] * im + gravity[k]
+            # (0.5 a) dt is half * a bit for bit, but a distinct expression: LLVM then fuses
+            # this product into the addition as it does in ``_close_chunk`` (a shared product
+            # would be rounded first)
+            v_full = velocity[i, k] + (0.5 * a) * dt
+            v2 += v_full * v_full
+            v = v_full + half * a
+            velocity[i, k] = v
+            x = position[i, k] + dt * v
+            position[i, k] = x
+            velocity_pred[i, k] = v + half * a
+            w_full = spin[i, k] + half * (torque[i, k] + roll_torque[i, k]) * ii
+            alpha = (torque[i, k] + roll_torque[i, k]) * ii
+            w = w_full + half * alpha
+            spin[i, k] = w
+            spin_pred[i, k] = w + half * alpha
+            dd = x - ref_position[i, k]
+            d2 += dd * dd
+        if not (v2 <= vmax2):
+            vmax2 = v2
+            imax = i
+        if not (d2 <= worst):
+            worst = d2
+    partial[c, K_ROLL] = d_roll
+    partial[c, K_VMAX2] = vmax2
+    partial[c, K_IMAX] = imax
+    disp[c] = worst
+
+
+@njit(**_PAR)
+def closing_opening_kick(position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                         roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
+                         gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                         dissipation):
+    """``closing_kick`` of step n (no sample) fused with ``opening_kick_drift`` of step n + 1:
+    one parallel region and one pass over the particle arrays instead of two."""
+    for c in prange(chunk_lo.shape[0]):
+        _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                          roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
+                          gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                          dissipation)
+
+
+@njit(**LEAF)
+def closing_opening_kick_serial(position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                                roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
+                                gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial,
+                                disp, dissipation):
+    """``closing_opening_kick`` without a parallel region."""
+    for c in range(chunk_lo.shape[0]):
+        _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
+                          roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
+                          gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                          dissipation)
+
+
 @njit(**_PAR)
 def reduce_chunks(acc_force, acc_torque, acc_roll, rolling, chunk_lo, span_hi):
     """Sum the per-chunk private accumulators into chunk 0, in chunk order (deterministic).
@@ -236,6 +303,11 @@ def integrators(parallel: bool):
     return opening_kick_drift_serial, closing_kick_serial
 
 
+def fused_kick(parallel: bool):
+    """``closing_opening_kick`` for a step loop on several threads, or its serial twin."""
+    return closing_opening_kick if parallel else closing_opening_kick_serial
+
+
 @njit(**LEAF)
 def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, wall_force,
                      wall_elastic_load, wall_bias, wall_stiffness, wall_target, wall_relax,
@@ -278,75 +350,3 @@ def servo_velocities(wall_mode, wall_normal, wall_velocity, wall_base_velocity, 
             speed = -vmax
         for k in range(3):
             wall_velocity[w, k] = wall_base_velocity[w, k] + speed * wall_normal[w, k]
-
-
-TIME_STEP_RULES = ("rayleigh", "paper")
-
-
-def check_time_step_rule(rule) -> str:
-    """The name of a time-step rule (``TIME_STEP_RULES``)."""
-    from .errors import SceneError
-
-    if rule not in TIME_STEP_RULES:
-        raise SceneError(f"simulation.time_step_rule = {rule!r}: expected one of {TIME_STEP_RULES} "
-                         "(rayleigh: dt = C min T_R; paper: the paper's Formula 4, dt = C min sqrt(m/Kn))")
-    return rule
-
-
-def check_courant(courant, scale=1.0, rule="rayleigh", key="simulation.courant") -> None:
-    """A positive Courant number whose time step is at most one Rayleigh time, or "auto" (the
-    time-step rule of ``dem_core.watchdog``).
-
-    ``scale`` is the rule's reference time in Rayleigh times (1 for the Rayleigh rule, about
-    0.093 for the paper's Formula 4 on steel spheres), so the limit is ``courant * scale <= 1``;
-    ``scale=None`` checks the sign only (the rule's time is not known yet).
-    """
-    from .errors import SceneError
-
-    if courant == "auto":
-        return
-    if not (isinstance(courant, (int, float)) and not isinstance(courant, bool)
-            and math.isfinite(courant) and courant > 0):
-        raise SceneError(f"{key} = {courant!r}: must be a positive number")
-    if scale is not None and courant * scale > COURANT_LIMIT * (1.0 + 1e-12):
-        if rule == "rayleigh":
-            raise SceneError(
-                f"{key} = {courant!r} exceeds the stability limit {COURANT_LIMIT}: "
-                "the time step may not exceed the Rayleigh time of the smallest particle")
-        raise SceneError(
-            f"{key} = {courant!r} (time_step_rule = {rule!r}) exceeds the stability limit: its "
-            f"time step is {courant * scale:.3g} Rayleigh times of the smallest particle (at most "
-            f"{COURANT_LIMIT:g}, i.e. C <= {COURANT_LIMIT / scale:.3g} in this rule)")
-
-
-def paper_times(radius: np.ndarray, density: np.ndarray, e_self: np.ndarray) -> np.ndarray:
-    """sqrt(m_i / Kn_i) of the paper's Formula 4, evaluated literally in SI [s as if N/m].
-
-    m_i = 4/3 pi R_i^3 rho_i; Kn_i = 4/3 E*_ii sqrt(R_i / 2), the Formula-1 coefficient of a
-    contact of particle i with a particle like itself (``e_self``: E* of its material with
-    itself [Pa]).
-    """
-    mass = density * 4.0 / 3.0 * math.pi * radius ** 3
-    kn = 4.0 / 3.0 * e_self * np.sqrt(0.5 * radius)
-    return np.sqrt(mass / kn)
-
-
-def reference_times(radius, materials) -> tuple:
-    """(min Rayleigh time, min sqrt(m/Kn) of Formula 4) [s] of spheres of ``radius`` made of
-    ``materials`` (one ``Material`` per sphere, or one for all): the reference times of the two
-    time-step rules, shared by the solver and the scene checks that run before it is built."""
-    from .materials import effective_modulus
-
-    radius = np.asarray(radius, dtype=np.float64)
-    mats = list(materials) if isinstance(materials, (list, tuple)) else [materials] * radius.size
-    density = np.array([m.density for m in mats])
-    shear = np.array([m.shear_modulus for m in mats])
-    nu = np.array([m.poisson_ratio for m in mats])
-    e_self = np.array([effective_modulus(m, m) for m in mats])
-    return (float(np.min(rayleigh_times(radius, density, shear, nu))),
-            float(np.min(paper_times(radius, density, e_self))))
-
-
-def rayleigh_times(radius: np.ndarray, density: np.ndarray, shear_modulus: np.ndarray,
-                   poisson: np.ndarray) -> np.ndarray:
-    return math.pi * radius * np.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)

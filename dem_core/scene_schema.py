@@ -15,7 +15,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from .errors import SceneError
-from .integrate import DEFAULT_COURANT
+from .time_step import DEFAULT_COURANT
 
 NUM = (int, float)
 VEC3 = "vec3"

@@ -9,6 +9,11 @@ Data flow per step (kick-drift-kick, see ``integrate``):
     chunk reduction, wall loads, boundary work of [n, n+1]
     closing kick                                          -> v(n+1), rolling friction, energies
 
+Between two steps of one ``advance`` call the closing kick of step n and the opening kick of
+step n+1 run as one pass over the particles (``integrate.closing_opening_kick``: the same
+arithmetic bit for bit, one parallel region and one sweep of the arrays fewer); the call's last
+step, a sample step, closes on its own.
+
 Everything in the loop is compiled; Python sees the run only between samples (and at rebuilds,
 which allocate). Specialisation: ``build_stepper(spec)`` composes the contact pass of the scene's
 ``ContactSpec`` with the generic passes, once per process and spec.
@@ -30,7 +35,8 @@ from .contact.columns import S_CONTACTS, S_MAX_OVERLAP, S_SLIDING, S_WALL_CONTAC
 from .contact.model import build_contact_pass
 from .errors import GrainlabWarning, SceneError
 from .inputs import positive
-from .integrate import DEFAULT_COURANT, integrators, reduce_chunks
+from .integrate import integrators, reduce_chunks
+from .time_step import DEFAULT_COURANT
 from .ledger import E_P, TABLE, WALL_DISSIPATION
 from .state import contiguous as _c, empty_pairs, new_particles, new_walls, new_work
 from .stepper import STATUS_OK, STATUS_REBUILD, _wall_loads, build_stepper

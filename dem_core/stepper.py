@@ -16,7 +16,8 @@ from ._config import KERNEL, LEAF
 from .contact.columns import D_I, D_J, D_MAX_OVERLAP, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC
 from .contact.model import build_contact_pass
 from .contact.spec import ContactSpec
-from .integrate import K_IMAX, K_ROLL, K_VMAX2, integrators, reduce_chunks, servo_velocities
+from .integrate import (K_IMAX, K_ROLL, K_VMAX2, fused_kick, integrators, reduce_chunks,
+                        servo_velocities)
 
 STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
 
@@ -26,6 +27,7 @@ def build_stepper(spec: ContactSpec):
     """The compiled step loop for ``spec`` (memoised per process)."""
     contact_pass = build_contact_pass(spec)
     opening_kick_drift, closing_kick = integrators(spec.parallel)
+    fused = fused_kick(spec.parallel)
     ROLLING = spec.rolling
 
     @njit(**KERNEL)
@@ -39,35 +41,21 @@ def build_stepper(spec: ContactSpec):
         particle i, partner j (-1-w for wall w), value].
         """
         n_chunks = K.chunk_lo.shape[0]
-        n_wall = W.center.shape[0]
+        # the closing kick of step s and the opening kick of step s + 1 run as one pass
+        # (``fused``) except on the call's last step, whose state is handed back closed
+        opened = resume
         for s in range(n_steps):
-            if not (resume and s == 0):
+            if not opened:
                 servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force,
                                  W.elastic_load, W.servo_bias, W.stiffness, W.target, W.relax,
                                  W.max_speed, dt)
                 opening_kick_drift(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
                                    P.force, P.torque, P.roll_torque, P.inv_mass, P.inv_inertia,
                                    gravity, dt, P.ref_position, K.chunk_lo, K.chunk_hi, K.disp)
-                worst = 0.0
-                for c in range(n_chunks):
-                    d = K.disp[c]
-                    if not (d <= worst):
-                        worst = d
-                worst = math.sqrt(worst)
-                wall_worst = 0.0
-                for w in range(n_wall):
-                    if W.mode[w] != 0:
-                        d2 = 0.0
-                        for k in range(3):
-                            W.center[w, k] += dt * W.velocity[w, k]
-                            d = W.center[w, k] - W.ref_center[w, k]
-                            d2 += d * d
-                        if d2 > wall_worst:
-                            wall_worst = d2
-                wall_worst = math.sqrt(wall_worst)
-                if not (2.0 * worst <= skin and worst + wall_worst <= skin):
+                if _move_walls_expired(K.disp, W, dt, skin):
                     K.out[1] = s
                     return STATUS_REBUILD, s
+            opened = False
             sample = sample_last and s == n_steps - 1
             record = record_last and s == n_steps - 1
             contact_pass(P, C, WP, W, K, table, dt, sample, record)
@@ -75,17 +63,6 @@ def build_stepper(spec: ContactSpec):
                 reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
                               K.span_hi)
             _wall_loads(W, K.acc_wall, dt)
-            closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
-                         P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, gravity,
-                         dt, ROLLING, False, sample, K.chunk_lo, K.chunk_hi, K.kin, K.dissipation)
-            vmax2 = 0.0
-            imax = -1
-            for c in range(n_chunks):
-                if ROLLING:
-                    K.glob[0] += K.kin[c, K_ROLL]
-                if not (K.kin[c, K_VMAX2] <= vmax2):
-                    vmax2 = K.kin[c, K_VMAX2]
-                    imax = int(K.kin[c, K_IMAX])
             worst_ov = 0.0
             wi = -1
             wj = -1
@@ -94,6 +71,25 @@ def build_stepper(spec: ContactSpec):
                     worst_ov = K.diag[c, D_MAX_OVERLAP]
                     wi = int(K.diag[c, D_I])
                     wj = int(K.diag[c, D_J])
+            fuse = s < n_steps - 1 and worst_ov <= limits[0]
+            if fuse:
+                fused(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force,
+                      P.torque, P.roll_torque, P.roll_strength, P.mass, P.inv_mass, P.inertia,
+                      P.inv_inertia, gravity, dt, ROLLING, P.ref_position, K.chunk_lo,
+                      K.chunk_hi, K.kin, K.disp, K.dissipation)
+            else:
+                closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
+                             P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia,
+                             gravity, dt, ROLLING, False, sample, K.chunk_lo, K.chunk_hi, K.kin,
+                             K.dissipation)
+            vmax2 = 0.0
+            imax = -1
+            for c in range(n_chunks):
+                if ROLLING:
+                    K.glob[0] += K.kin[c, K_ROLL]
+                if not (K.kin[c, K_VMAX2] <= vmax2):
+                    vmax2 = K.kin[c, K_VMAX2]
+                    imax = int(K.kin[c, K_IMAX])
             if not (worst_ov <= limits[0]):
                 K.out[0] = STATUS_OVERLAP
                 K.out[1] = s
@@ -102,15 +98,66 @@ def build_stepper(spec: ContactSpec):
                 K.out[4] = worst_ov
                 return STATUS_OVERLAP, s + 1
             if not (vmax2 <= limits[1] * limits[1]):
+                if fuse:
+                    # hand back the state of this step: undo the next step's opening half
+                    _unopen(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
+                            P.inv_mass, P.inv_inertia, gravity, dt)
                 K.out[0] = STATUS_SPEED
                 K.out[1] = s
                 K.out[2] = imax
                 K.out[3] = -1
                 K.out[4] = math.sqrt(vmax2) if vmax2 == vmax2 else vmax2
                 return STATUS_SPEED, s + 1
+            if fuse:
+                # the opening half of step s + 1 is done: the servo, the walls' drift and the
+                # Verlet list's test that belong to it
+                servo_velocities(W.mode, W.normal, W.velocity, W.base_velocity, W.force,
+                                 W.elastic_load, W.servo_bias, W.stiffness, W.target, W.relax,
+                                 W.max_speed, dt)
+                if _move_walls_expired(K.disp, W, dt, skin):
+                    K.out[1] = s + 1
+                    return STATUS_REBUILD, s + 1
+                opened = True
         return STATUS_OK, n_steps
 
     return advance
+
+
+@njit(**LEAF)
+def _move_walls_expired(disp, W, dt, skin):
+    """Drift the moving walls by a step; whether the Verlet lists expired (a sphere moved half
+    the skin since the last build, or a sphere and a wall together the whole skin)."""
+    worst = 0.0
+    for c in range(disp.shape[0]):
+        d = disp[c]
+        if not (d <= worst):
+            worst = d
+    worst = math.sqrt(worst)
+    wall_worst = 0.0
+    for w in range(W.center.shape[0]):
+        if W.mode[w] != 0:
+            d2 = 0.0
+            for k in range(3):
+                W.center[w, k] += dt * W.velocity[w, k]
+                d = W.center[w, k] - W.ref_center[w, k]
+                d2 += d * d
+            if d2 > wall_worst:
+                wall_worst = d2
+    wall_worst = math.sqrt(wall_worst)
+    return not (2.0 * worst <= skin and worst + wall_worst <= skin)
+
+
+@njit(**LEAF)
+def _unopen(position, velocity, spin, force, torque, roll_torque, inv_mass, inv_inertia, gravity,
+            dt):
+    """Undo an opening half kick and drift (x -= dt v; v -= dt/2 a; the same for spins), to
+    within a rounding: the state a watchdog stop hands back after a fused kick."""
+    half = 0.5 * dt
+    for i in range(position.shape[0]):
+        for k in range(3):
+            position[i, k] -= dt * velocity[i, k]
+            velocity[i, k] -= half * (force[i, k] * inv_mass[i] + gravity[k])
+            spin[i, k] -= half * (torque[i, k] + roll_torque[i, k]) * inv_inertia[i]
 
 
 @njit(**KERNEL)

@@ -21,7 +21,7 @@ def cmd_run(args):
 
 
 def cmd_verify(args):
-    from dem_core.integrate import check_courant
+    from dem_core.time_step import check_courant
     from lab.verification import closure_convergence, run_verification
 
     if args.courant is not None:

@@ -144,10 +144,10 @@ class ShearBox:
 
     def _read_protocol_and_time_steps(self, sim_t):
         """The protocol's numbers and both phases' Courant numbers, each checked once, here,
-        against its rule's stability limit (``integrate.check_courant``) before anything runs.
+        against its rule's stability limit (``time_step.check_courant``) before anything runs.
         The preparation's Courant number is grainlab's own setting, always on the Rayleigh rule;
         ``simulation.courant`` is read in the scene's time-step rule."""
-        from ..integrate import check_courant, check_time_step_rule, reference_times
+        from ..time_step import check_courant, check_time_step_rule, reference_times
         from ..watchdog import MIN_STEPS_PER_CONTACT
 
         pr = self.protocol
