@@ -35,6 +35,7 @@ FILES = {
     "tests/properties/test_reference_pass.py": (0, 100),
     "tests/properties/test_pass_properties.py": (0, 95),
     "tests/physics/test_hard_cases.py": (0, 80),
+    "tests/physics/test_fused_kicks.py": (0, 72),
     "tests/physics/test_coulomb_paper.py": (0, 60),
     "tests/unit/test_time_step.py": (0, 27),
     "tests/physics/test_energy.py": (0, 26),
@@ -55,6 +56,7 @@ FILES = {
     "tests/integration/test_peer.py": (1, 25),
     "tests/unit/test_term_table.py": (1, 23),
     "tests/unit/test_shear_box_scene.py": (1, 10),
+    "tests/unit/test_frame_schedule.py": (1, 3),
 }
 LANES = 2
 
