@@ -184,8 +184,8 @@ def closing_kick_serial(position, velocity, spin, force, torque, roll_torque, ro
 
 @njit(**LEAF)
 def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                      roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia, gravity,
-                      dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp, dissipation):
+                      roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity, dt,
+                      rolling, ref_position, chunk_lo, chunk_hi, partial, disp, dissipation):
     """The closing half kick of a step and the opening half kick and drift of the next, in one
     sweep over chunk c's particles (the same arithmetic as ``_close_chunk`` then
     ``_open_chunk``; no sample sums: a sample step closes on its own)."""
@@ -234,28 +234,28 @@ def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, for
 
 @njit(**_PAR)
 def closing_opening_kick(position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                         roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
-                         gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                         roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
+                         dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
                          dissipation):
     """``closing_kick`` of step n (no sample) fused with ``opening_kick_drift`` of step n + 1:
     one parallel region and one pass over the particle arrays instead of two."""
     for c in prange(chunk_lo.shape[0]):
         _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                          roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
-                          gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                          roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
+                          dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
                           dissipation)
 
 
 @njit(**LEAF)
 def closing_opening_kick_serial(position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                                roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
+                                roll_torque, roll_strength, inv_mass, inertia, inv_inertia,
                                 gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial,
                                 disp, dissipation):
     """``closing_opening_kick`` without a parallel region."""
     for c in range(chunk_lo.shape[0]):
         _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                          roll_torque, roll_strength, mass, inv_mass, inertia, inv_inertia,
-                          gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+                          roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
+                          dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
                           dissipation)
 
 

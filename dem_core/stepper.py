@@ -74,7 +74,7 @@ def build_stepper(spec: ContactSpec):
             fuse = s < n_steps - 1 and worst_ov <= limits[0]
             if fuse:
                 fused(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force,
-                      P.torque, P.roll_torque, P.roll_strength, P.mass, P.inv_mass, P.inertia,
+                      P.torque, P.roll_torque, P.roll_strength, P.inv_mass, P.inertia,
                       P.inv_inertia, gravity, dt, ROLLING, P.ref_position, K.chunk_lo,
                       K.chunk_hi, K.kin, K.disp, K.dissipation)
             else:
