@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import ledger as _ledger
-from ._config import LEAF
+from ._config import KERNEL, LEAF
 from .contact.rolling import rolling_projection
 
 # the closing kick's per-chunk sums (state.Work.kin): the kinetic and potential terms where the
@@ -233,17 +233,19 @@ def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, for
 
 
 @njit(**_PAR)
-def closing_opening_kick(position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                         roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
-                         dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
+def closing_opening_kick(position, velocity, velocity_pred, spin, spin_pred, acc_force,
+                         acc_torque, roll_torque, acc_roll, inv_mass, inertia, inv_inertia,
+                         gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
                          dissipation):
     """``closing_kick`` of step n (no sample) fused with ``opening_kick_drift`` of step n + 1:
-    one parallel region and one pass over the particle arrays instead of two."""
+    one parallel region and one pass over the particle arrays instead of two. Takes the
+    per-chunk accumulators (``state.Work``), not the particles' force arrays: each chunk reads
+    its own, so the step needs only ``reduce_overlaps``, not the full ``reduce_chunks``."""
     for c in prange(chunk_lo.shape[0]):
-        _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
-                          roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
-                          dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
-                          dissipation)
+        _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, acc_force[c],
+                          acc_torque[c], roll_torque, acc_roll[c], inv_mass, inertia,
+                          inv_inertia, gravity, dt, rolling, ref_position, chunk_lo, chunk_hi,
+                          partial, disp, dissipation)
 
 
 @njit(**LEAF)
@@ -251,40 +253,13 @@ def closing_opening_kick_serial(position, velocity, velocity_pred, spin, spin_pr
                                 roll_torque, roll_strength, inv_mass, inertia, inv_inertia,
                                 gravity, dt, rolling, ref_position, chunk_lo, chunk_hi, partial,
                                 disp, dissipation):
-    """``closing_opening_kick`` without a parallel region."""
+    """``closing_opening_kick`` without a parallel region, for one chunk: it takes the
+    particles' force arrays (chunk 0's accumulators) themselves."""
     for c in range(chunk_lo.shape[0]):
         _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, force, torque,
                           roll_torque, roll_strength, inv_mass, inertia, inv_inertia, gravity,
                           dt, rolling, ref_position, chunk_lo, chunk_hi, partial, disp,
                           dissipation)
-
-
-@njit(**_PAR)
-def reduce_chunks(acc_force, acc_torque, acc_roll, rolling, chunk_lo, span_hi):
-    """Sum the per-chunk private accumulators into chunk 0, in chunk order (deterministic).
-
-    Chunk c wrote (and zeroed) only the particles [chunk_lo[c], span_hi[c]); entries outside
-    that span are stale and are skipped. Particles below chunk_lo[1] belong to chunk 0 alone.
-    """
-    n_chunks = acc_force.shape[0]
-    n = acc_force.shape[1]
-    if n_chunks < 2:
-        return
-    span0 = span_hi[0]
-    for i in prange(chunk_lo[1], n):
-        if i >= span0:
-            for k in range(3):
-                acc_force[0, i, k] = 0.0
-                acc_torque[0, i, k] = 0.0
-            if rolling:
-                acc_roll[0, i] = 0.0
-        for c in range(1, n_chunks):
-            if i >= chunk_lo[c] and i < span_hi[c]:
-                for k in range(3):
-                    acc_force[0, i, k] += acc_force[c, i, k]
-                    acc_torque[0, i, k] += acc_torque[c, i, k]
-                if rolling:
-                    acc_roll[0, i] += acc_roll[c, i]
 
 
 SERVO_INTEGRAL_STEPS = 2000.0
@@ -304,8 +279,26 @@ def integrators(parallel: bool):
 
 
 def fused_kick(parallel: bool):
-    """``closing_opening_kick`` for a step loop on several threads, or its serial twin."""
-    return closing_opening_kick if parallel else closing_opening_kick_serial
+    """The fused kick of a step loop as ``fused(P, K, gravity, dt, rolling)`` (inlined):
+    ``closing_opening_kick`` on the chunks' own accumulators for several threads, its serial
+    twin on the particles' force arrays for one."""
+    if parallel:
+        @njit(inline="always", **KERNEL)
+        def fused(P, K, gravity, dt, rolling):
+            closing_opening_kick(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred,
+                                 K.acc_force, K.acc_torque, P.roll_torque, K.acc_roll,
+                                 P.inv_mass, P.inertia, P.inv_inertia, gravity, dt, rolling,
+                                 P.ref_position, K.chunk_lo, K.chunk_hi, K.kin, K.disp,
+                                 K.dissipation)
+    else:
+        @njit(inline="always", **KERNEL)
+        def fused(P, K, gravity, dt, rolling):
+            closing_opening_kick_serial(P.position, P.velocity, P.velocity_pred, P.spin,
+                                        P.spin_pred, P.force, P.torque, P.roll_torque,
+                                        P.roll_strength, P.inv_mass, P.inertia, P.inv_inertia,
+                                        gravity, dt, rolling, P.ref_position, K.chunk_lo,
+                                        K.chunk_hi, K.kin, K.disp, K.dissipation)
+    return fused
 
 
 @njit(**LEAF)

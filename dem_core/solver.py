@@ -35,7 +35,8 @@ from .contact.columns import S_CONTACTS, S_MAX_OVERLAP, S_SLIDING, S_WALL_CONTAC
 from .contact.model import build_contact_pass
 from .errors import GrainlabWarning, SceneError
 from .inputs import positive
-from .integrate import integrators, reduce_chunks
+from .chunks import reduce_chunks
+from .integrate import integrators
 from .time_step import DEFAULT_COURANT
 from .ledger import E_P, TABLE, WALL_DISSIPATION
 from .state import contiguous as _c, empty_pairs, new_particles, new_walls, new_work

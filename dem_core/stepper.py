@@ -16,8 +16,8 @@ from ._config import KERNEL, LEAF
 from .contact.columns import D_I, D_J, D_MAX_OVERLAP, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC
 from .contact.model import build_contact_pass
 from .contact.spec import ContactSpec
-from .integrate import (K_IMAX, K_ROLL, K_VMAX2, fused_kick, integrators, reduce_chunks,
-                        servo_velocities)
+from .chunks import gather_owned, reduce_chunks, reduce_overlaps
+from .integrate import K_IMAX, K_ROLL, K_VMAX2, fused_kick, integrators, servo_velocities
 
 STATUS_OK, STATUS_REBUILD, STATUS_OVERLAP, STATUS_SPEED = 0, 1, 2, 3
 
@@ -59,9 +59,6 @@ def build_stepper(spec: ContactSpec):
             sample = sample_last and s == n_steps - 1
             record = record_last and s == n_steps - 1
             contact_pass(P, C, WP, W, K, table, dt, sample, record)
-            if n_chunks > 1:
-                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
-                              K.span_hi)
             _wall_loads(W, K.acc_wall, dt)
             worst_ov = 0.0
             wi = -1
@@ -73,11 +70,16 @@ def build_stepper(spec: ContactSpec):
                     wj = int(K.diag[c, D_J])
             fuse = s < n_steps - 1 and worst_ov <= limits[0]
             if fuse:
-                fused(P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force,
-                      P.torque, P.roll_torque, P.roll_strength, P.inv_mass, P.inertia,
-                      P.inv_inertia, gravity, dt, ROLLING, P.ref_position, K.chunk_lo,
-                      K.chunk_hi, K.kin, K.disp, K.dissipation)
+                # the fused kick reads each chunk's own accumulators: only the particles that
+                # two chunks wrote to are summed (``chunks``)
+                if n_chunks > 1:
+                    reduce_overlaps(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                                    K.chunk_hi, K.span_hi)
+                fused(P, K, gravity, dt, ROLLING)
             else:
+                if n_chunks > 1:
+                    reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                                  K.span_hi)
                 closing_kick(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
                              P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia,
                              gravity, dt, ROLLING, False, sample, K.chunk_lo, K.chunk_hi, K.kin,
@@ -100,6 +102,9 @@ def build_stepper(spec: ContactSpec):
             if not (vmax2 <= limits[1] * limits[1]):
                 if fuse:
                     # hand back the state of this step: undo the next step's opening half
+                    if n_chunks > 1:
+                        gather_owned(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                                     K.chunk_hi)
                     _unopen(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
                             P.inv_mass, P.inv_inertia, gravity, dt)
                 K.out[0] = STATUS_SPEED
@@ -115,6 +120,9 @@ def build_stepper(spec: ContactSpec):
                                  W.elastic_load, W.servo_bias, W.stiffness, W.target, W.relax,
                                  W.max_speed, dt)
                 if _move_walls_expired(K.disp, W, dt, skin):
+                    if n_chunks > 1:
+                        gather_owned(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                                     K.chunk_hi)
                     K.out[1] = s + 1
                     return STATUS_REBUILD, s + 1
                 opened = True

@@ -35,7 +35,7 @@ FILES = {
     "tests/properties/test_reference_pass.py": (0, 100),
     "tests/properties/test_pass_properties.py": (0, 95),
     "tests/physics/test_hard_cases.py": (0, 80),
-    "tests/physics/test_fused_kicks.py": (0, 72),
+    "tests/physics/test_fused_kicks.py": (0, 165),
     "tests/physics/test_coulomb_paper.py": (0, 60),
     "tests/unit/test_time_step.py": (0, 27),
     "tests/physics/test_energy.py": (0, 26),

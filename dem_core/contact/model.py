@@ -101,7 +101,7 @@ def build_contact_pass(spec: ContactSpec):
             share = dissipation[c]
             # a chunk writes only to its own particles and to the partners j > i of its pairs,
             # all in [chunk_lo, span_hi) (particles are in spatial order); the rest of its
-            # private arrays is never read (see integrate.reduce_chunks)
+            # private arrays is never read (see chunks.reduce_chunks)
             for i in range(chunk_lo[c], span_hi[c]):
                 for k in range(3):
                     force[i, k] = 0.0

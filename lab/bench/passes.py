@@ -29,6 +29,8 @@ def _pass_args(sim):
 
 
 PASSES = ("opening_kick_drift", "contact_pass", "reduce_chunks", "closing_kick")
+# ("reduce_chunks" times the reduction of a step that a fused kick closes, every step of a
+# call but its last: ``chunks.reduce_overlaps``, the partial reduction the fused kick reads)
 
 
 def _snapshot(sim) -> list:
@@ -50,7 +52,8 @@ def _time_passes(sim, n_reps: int) -> dict:
     is snapshotted first and restored afterwards, so the simulation continues exactly where it
     was (the repetitions are not physical steps: no Verlet test, no wall loads).
     """
-    from dem_core.integrate import integrators, reduce_chunks
+    from dem_core.chunks import reduce_overlaps
+    from dem_core.integrate import integrators
 
     opening_kick_drift, closing_kick = integrators(sim.spec.parallel)
 
@@ -69,8 +72,8 @@ def _time_passes(sim, n_reps: int) -> dict:
             sim._contact_pass(*contact)
             t2 = clock()
             if multi:
-                reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, rolling, K.chunk_lo,
-                              K.span_hi)
+                reduce_overlaps(K.acc_force, K.acc_torque, K.acc_roll, rolling, K.chunk_lo,
+                                K.chunk_hi, K.span_hi)
             t3 = clock()
             closing_kick(*closing)
             t4 = clock()

@@ -149,7 +149,7 @@ def render_markdown(out: dict) -> str:
               "(snapshot, repeated calls with the loop's own arguments, restore). "
               "forces = contact pass with the ledger off; ledger = contact pass ledger on minus "
               "ledger off (same state, same threads); integration = opening kick-drift + closing "
-              "kick; chunk reduction = `reduce_chunks` (2 threads); other = step - contact pass - "
+              "kick; chunk reduction = `reduce_overlaps` (2 threads: the partial reduction of the steps a fused kick closes); other = step - contact pass - "
               "integration - reduction (wall loads, servo, Verlet test, watchdog; it carries the "
               "noise of the difference); detection = `_rebuild()` per call, amortised over the "
               "observed rebuild interval (an upper bound, marked <=, when no rebuild happened after "

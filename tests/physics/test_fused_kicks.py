@@ -19,6 +19,9 @@ def test_one_call_equals_one_call_per_step_bit_for_bit(threads):
         split.advance(1)
     assert fused.step == split.step == 300
     assert fused.rebuilds == split.rebuilds > 1       # steps that resume after a rebuild, too
+    if threads > 1:
+        # the chunks share particles, so the fused steps' partial reduction has work to do
+        assert fused.K.span_hi[0] > fused.K.chunk_lo[1]
     a, b = fused.state_by_id(), split.state_by_id()
     for key in ("position", "velocity", "spin", "force", "dissipation"):
         assert np.array_equal(a[key], b[key]), key
@@ -32,13 +35,17 @@ def test_one_call_equals_one_call_per_step_bit_for_bit(threads):
     assert fused.closure() == split.closure()
 
 
-def test_a_speed_stop_inside_a_call_hands_back_the_state_of_its_step():
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_speed_stop_inside_a_call_hands_back_the_state_of_its_step(threads):
     hard = Material("hardglass", 2500.0, 7.0e10, 0.22)
     pos = [[-1.001e-3, 0, 0], [1.001e-3, 0, 0]]
 
     def runaway():
+        # two threads: one sphere per chunk, and the pair's partner in the other chunk, so the
+        # stop must first gather the forces the fused kick read from both chunks' accumulators
         return Simulation(position=pos, radius=1e-3, particle_material="hardglass", materials=[hard],
-                          velocity=[[0.0, 0, 0], [-50.0, 0, 0]], gravity=(0, 0, -9.81), max_speed=10.0)
+                          velocity=[[0.0, 0, 0], [-50.0, 0, 0]], gravity=(0, 0, -9.81), max_speed=10.0,
+                          threads=threads)
 
     inside, alone = runaway(), runaway()
     with pytest.raises(SimulationError, match="velocity runaway at step 1 "):
@@ -48,3 +55,28 @@ def test_a_speed_stop_inside_a_call_hands_back_the_state_of_its_step():
     for key in ("position", "velocity", "spin"):
         # undone arithmetically: within a rounding of each value
         assert np.allclose(getattr(inside.P, key), getattr(alone.P, key), rtol=1e-14, atol=1e-300), key
+
+
+def test_partial_reduction_and_gather_equal_the_full_reduction_bit_for_bit():
+    from dem_core.chunks import gather_owned, reduce_chunks, reduce_overlaps
+    rng = np.random.default_rng(7)
+    n, n_chunks = 400, 4
+    lo = np.array([0, 90, 200, 310], np.int64)
+    hi = np.array([90, 200, 310, 400], np.int64)
+    # chunk 0 reaches past chunk 1 into chunk 2; chunk 2 reaches into chunk 3
+    span = np.array([230, 215, 330, 400], np.int64)
+    acc = [rng.normal(size=(n_chunks, n, 3)), rng.normal(size=(n_chunks, n, 3)), rng.normal(size=(n_chunks, n))]
+    for c in range(n_chunks):       # outside its span a chunk's arrays are stale: make them loud
+        for a in acc:
+            a[c, :lo[c]] = np.nan
+            a[c, span[c]:] = np.nan
+    full = [a.copy() for a in acc]
+    reduce_chunks(*full[:3], True, lo, span)
+    part = [a.copy() for a in acc]
+    reduce_overlaps(*part, True, lo, hi, span)
+    for c in range(n_chunks):       # each chunk's own particles are complete in its own arrays
+        for a, b in zip(part, full):
+            assert np.array_equal(a[c, lo[c]:hi[c]], b[0, lo[c]:hi[c]])
+    gather_owned(*part, True, lo, hi)
+    for a, b in zip(part, full):
+        assert np.array_equal(a[0], b[0])
