@@ -78,6 +78,12 @@ def register(subparsers):
                         "after round, in fresh processes; prints both medians and the ratio, written to "
                         "reports/bench/against.md and against.json (dense_11700 unless --state; "
                         "--threads and --ledger take their first value)")
+    p.add_argument("--in-process", action="store_true",
+                   help="with --against: both trees' step loops in one fresh process instead, advanced "
+                        "in turn from the same state for --rounds rounds (default 30) of --steps steps "
+                        "(default 300); the median and quartiles of the per-round speed-up and whether "
+                        "both ended in the same state bit for bit. Less noisy on a shared machine; the two "
+                        "simulations share the caches (lab/bench/inprocess.py)")
     p.add_argument("--shear", default=None, metavar="DATASET",
                    help="instead of the throughput benchmark: the start of the shear phase of a complete "
                         "shear-box run, re-run from its consolidated sample with its own scene, at each "
@@ -245,18 +251,26 @@ def cmd_against(args):
     if path is None:
         return 2
     out_dir = output_folder(args.out or os.path.join("reports", "bench"), "the lockstep benchmark")
+    inproc = bool(getattr(args, "in_process", False))
+    rounds = 30 if inproc and args.rounds == 5 else args.rounds
     try:
-        res = lockstep.against(args.against, repo_root(), path, rounds=args.rounds,
+        res = lockstep.against(args.against, repo_root(), path, rounds=rounds,
                                threads=args.threads[0], ledger=args.ledger[0], warmup=args.warmup,
                                steps=300 if args.steps == 500 else args.steps,
-                               repeats=3 if args.repeats == 7 else args.repeats)
+                               repeats=3 if args.repeats == 7 else args.repeats, in_process=inproc)
     except Exception as exc:  # noqa: BLE001 - a bad revision or a failed tree: say which
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
-    command = prog + "".join(f" --state {shlex.quote(s)}" for s in args.state) + (
+    command = prog + (" --in-process" if inproc else "") + "".join(
+        f" --state {shlex.quote(s)}" for s in args.state) + (
         f" --rounds {args.rounds}" if args.rounds != 5 else "")
     res["command"] = command
-    _write_report(out_dir, "against", res, lockstep.render(res) + "\n")
+    if inproc:
+        from lab.bench import inprocess
+
+        _write_report(out_dir, "against-inprocess", res, inprocess.render(res) + "\n")
+    else:
+        _write_report(out_dir, "against", res, lockstep.render(res) + "\n")
     return 0
 
 

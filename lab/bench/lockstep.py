@@ -69,15 +69,24 @@ def lockstep(trees: dict, state_file, rounds=5, log=print, **kw) -> dict:
     return result
 
 
-def against(revision, repo, state_file, rounds=5, log=print, **kw) -> dict:
+def against(revision, repo, state_file, rounds=5, log=print, in_process=False, **kw) -> dict:
     """Lockstep of git ``revision`` (a temporary worktree, removed afterwards) against ``repo``
-    as it is checked out now (uncommitted edits included)."""
+    as it is checked out now (uncommitted edits included); ``in_process``: both in one process
+    instead (``inprocess.in_process``, which takes no ``repeats``)."""
     work = tempfile.mkdtemp(prefix="grainlab-against-")
     tree = os.path.join(work, "tree")
     subprocess.run(["git", "-C", repo, "worktree", "add", "--detach", tree, revision], check=True,
                    capture_output=True, text=True)
     try:
-        res = lockstep({revision: tree, "this tree": repo}, state_file, rounds=rounds, log=log, **kw)
+        if in_process:
+            from .inprocess import in_process as run_in_process
+
+            log(f"{revision} and this tree in one process, {rounds} rounds (both compile first: a minute or two)")
+            kw.pop("repeats", None)
+            res = run_in_process(tree, repo, state_file, rounds=rounds, repo=repo, **kw)
+            res["method"] = "in-process"
+        else:
+            res = lockstep({revision: tree, "this tree": repo}, state_file, rounds=rounds, log=log, **kw)
     finally:
         subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", tree], capture_output=True)
         shutil.rmtree(work, ignore_errors=True)

@@ -194,6 +194,35 @@ def test_lockstep_times_each_tree_every_round_and_gives_the_ratio(monkeypatch):
     assert "this tree / before: 2.000" in text and "abc1234" in text
 
 
+def test_in_process_ab_gives_the_per_round_speedup_and_its_quartiles(monkeypatch):
+    """Both trees' wall times per round come back from one process; a round's speed-up is the
+    first tree's time over the second's, and the report gives their median and quartiles."""
+    import json
+    import types
+
+    from lab.bench import inprocess
+
+    seen = {}
+
+    def fake_run(cmd, cwd, env, capture_output, text):
+        seen.update(env=env, argv=cmd[3:])
+        out = {"particles": 100, "wall": [[2.0, 3.0, 4.0, 2.2], [1.0, 2.0, 2.0, 2.0]],
+               "threads_ran": [2, 2], "same_state": True, "steps_done": [1400, 1400]}
+        return types.SimpleNamespace(returncode=0, stdout=json.dumps(out) + "\n", stderr="")
+
+    monkeypatch.setattr(inprocess.subprocess, "run", fake_run)
+    res = inprocess.in_process("old", "new", "s.csv", threads=2, steps=300, rounds=4, repo=".")
+    # the fresh process never reads or writes Numba's disk cache under borrowed package names
+    assert seen["env"]["GRAINLAB_NO_CACHE"] == "1" and seen["env"]["NUMBA_NUM_THREADS"] == "2"
+    assert res["speedups"] == [2.0, 1.5, 2.0, 1.1] and res["speedup"] == 1.75
+    assert res["quartiles"] == pytest.approx([1.4, 2.0], rel=1e-12)
+    assert res["rate_a"] == pytest.approx(100 * 300 / 2.6, rel=1e-12) and res["rate_b"] == 100 * 300 / 2.0
+    res.update(state="s.csv", revision="abc1234", this_revision="def5678",
+               settings={"rounds": 4, "steps": 300, "warmup": 200, "threads": 2, "ledger": "on"})
+    text = inprocess.render(res)
+    assert "median 1.750, quartiles 1.400 and 2.000" in text and "bit for bit: yes" in text
+
+
 def test_a_tree_is_timed_in_its_own_process(tmp_path):
     """One real process of this checkout on a small packing: a positive rate of all its spheres."""
     from lab.bench import lockstep

@@ -92,8 +92,17 @@ def test_the_finders_find_what_they_look_for():
     assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a -> b -> c -> a"]
 
 
+#: files that load by path on purpose, and why
+LOADS_BY_PATH = {
+    # two checkouts' dem_core side by side, each under a name of its own, in the benchmark's
+    # fresh process: the in-process A/B (``grainlab bench --against REV --in-process``)
+    "lab/bench/inprocess.py",
+}
+
+
 def test_no_project_file_is_loaded_by_path():
-    bad = [str(p.relative_to(ROOT)) for p in modules().values() if "spec_from_file_location" in p.read_text()]
+    bad = [str(p.relative_to(ROOT)) for p in modules().values()
+           if "spec_from_file_location" in p.read_text() and str(p.relative_to(ROOT)) not in LOADS_BY_PATH]
     assert not bad, bad
 
 
