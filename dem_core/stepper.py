@@ -29,6 +29,7 @@ def build_stepper(spec: ContactSpec):
     opening_kick_drift, closing_kick = integrators(spec.parallel)
     fused = fused_kick(spec.parallel)
     ROLLING = spec.rolling
+    PARALLEL = spec.parallel
 
     @njit(**KERNEL)
     def advance(n_steps, resume, sample_last, record_last, dt, gravity, skin, limits, table,
@@ -70,11 +71,16 @@ def build_stepper(spec: ContactSpec):
                     wj = int(K.diag[c, D_J])
             fuse = s < n_steps - 1 and worst_ov <= limits[0]
             if fuse:
-                # the fused kick reads each chunk's own accumulators: only the particles that
-                # two chunks wrote to are summed (``chunks``)
+                # the parallel fused kick reads each chunk's own accumulators: only the
+                # particles that two chunks wrote to are summed (``chunks``); the serial one
+                # reads the particles' arrays (one chunk, whatever the caller built)
                 if n_chunks > 1:
-                    reduce_overlaps(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
-                                    K.chunk_hi, K.span_hi)
+                    if PARALLEL:
+                        reduce_overlaps(K.acc_force, K.acc_torque, K.acc_roll, ROLLING,
+                                        K.chunk_lo, K.chunk_hi, K.span_hi)
+                    else:
+                        reduce_chunks(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
+                                      K.span_hi)
                 fused(P, K, gravity, dt, ROLLING)
             else:
                 if n_chunks > 1:
@@ -102,7 +108,7 @@ def build_stepper(spec: ContactSpec):
             if not (vmax2 <= limits[1] * limits[1]):
                 if fuse:
                     # hand back the state of this step: undo the next step's opening half
-                    if n_chunks > 1:
+                    if n_chunks > 1 and PARALLEL:
                         gather_owned(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
                                      K.chunk_hi)
                     _unopen(P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
@@ -120,7 +126,7 @@ def build_stepper(spec: ContactSpec):
                                  W.elastic_load, W.servo_bias, W.stiffness, W.target, W.relax,
                                  W.max_speed, dt)
                 if _move_walls_expired(K.disp, W, dt, skin):
-                    if n_chunks > 1:
+                    if n_chunks > 1 and PARALLEL:
                         gather_owned(K.acc_force, K.acc_torque, K.acc_roll, ROLLING, K.chunk_lo,
                                      K.chunk_hi)
                     K.out[1] = s + 1
