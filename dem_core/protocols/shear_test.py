@@ -164,11 +164,21 @@ class ShearTest:
         # diameter would cost (the elastic energy under gravity alone is too small a yardstick)
         lift = float(np.sum(sim.P.mass)) * g * self.box.mean_diameter
 
+        # the column starts at rest, below the kinetic-energy bound, so the bound counts only
+        # once the column is falling: from half the free-fall time of the box's height on. Its
+        # upper part is then still in the air (from the placement's largest solid fraction,
+        # 0.35, to the densest random packing, 0.64, the column's top falls 45 % of the
+        # column's height: 0.67 of the column's free-fall time), so the kinetic energy is far
+        # above the bound until the sample has landed. (The rule before, a floor of 1.5 t_fall,
+        # held a settled sample for another quarter of the phase: the demo's kinetic energy
+        # fell below the bound at 1.1 t_fall.)
+        t_floor = 0.5 * t_fall
+
         def settled(s):
             # translational kinetic energy only: a frictionless sphere keeps a free spin that
             # never decays and does not move the packing
             ek = s.energies()[E_KT]
-            return s.time > 1.5 * t_fall and ek < ratio * lift
+            return s.time > t_floor and ek < ratio * lift
 
         steps = max(1, int(t_max / sim.dt))
         run_phase(sim, writer, steps=steps, sample_every=max(1, steps // pr["samples"]), frames=1,

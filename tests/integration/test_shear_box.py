@@ -49,6 +49,36 @@ def test_runs_all_phases_and_keeps_every_particle(run):
     assert ds.attrs["sample_height_H0"] > 0
 
 
+def test_deposition_ends_at_the_first_settled_sample(run):
+    """The deposition stops at the first sample past its floor (half the free-fall time of the
+    box's height) whose translational kinetic energy is below the bound (a fraction of lifting
+    every sphere by a mean diameter): not later, and never while the sample is falling."""
+    from dem_core.scenes.shear_box import PROTOCOL_DEFAULTS, ShearBox
+
+    path, summary = run
+    ds = xr.open_dataset(path)
+    box = ShearBox(Scene.from_toml(DEMO, overrides=SMALL))
+    g = 9.81
+    t_fall = np.sqrt(2.0 * box.top / g)
+    bound = PROTOCOL_DEFAULTS["deposition_kinetic_ratio"] * float(ds["mass"].sum()) * g * box.mean_diameter
+    dep = ds.isel(time=np.flatnonzero(ds["phase"].values == 0))
+    t = dep["time"].values
+    kinetic = dep["energy_kinetic_translational"].values
+    eligible = t > 0.5 * t_fall
+    assert eligible.sum() >= 2 and t[-1] == pytest.approx(summary["deposition_time"], rel=ROUND_OFF)
+    # the sample fell: its kinetic energy rose far above the bound before it settled
+    assert kinetic.max() > 100 * bound
+    # it stopped at the first eligible sample below the bound (the phase then records one more
+    # step for its closing frame)
+    below = np.flatnonzero(eligible & (kinetic < bound))
+    assert below.size >= 1
+    first = below[0]
+    assert first >= len(t) - 2
+    assert t[-1] - t[first] <= 1.5 * float(dep["time_step"].values[-1])
+    # the old floor, 1.5 t_fall, would have held this settled sample for longer
+    assert t[-1] < 1.5 * t_fall
+
+
 def test_formula5_terms_add_up_and_halves_agree(run):
     path, summary = run
     ds = xr.open_dataset(path)
