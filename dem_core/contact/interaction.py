@@ -23,6 +23,28 @@ def _no_stiffness(_sqrt_r_overlap, _g_eff):
     return 0.0
 
 
+def _law_flags(tangential: str, damping: bool, tangential_damping: bool, dashpot_in_cap: bool):
+    """The compile-time choices of one contact law: (spring, viscous, kinetic, tangential
+    dashpot), see ``_make_interaction``."""
+    law = tangential_law(tangential)
+    spring = law.stiffness is not None
+    # the regularised Coulomb force needs its dashpot (the solver makes Dt > 0 for it); the
+    # paper's law already applies the whole limit, so a dashpot inside the cap adds exactly
+    # nothing to it and only the paper's form (outside the cap) adds one
+    tdamp = damping and (tangential_damping or law.viscous) and not (law.kinetic and dashpot_in_cap)
+    return spring, law.viscous, law.kinetic, tdamp
+
+
+def increment_terms(tangential: str, damping: bool, tangential_damping: bool = True,
+                    dashpot_in_cap: bool = True):
+    """Which of a law's work increments can be non-zero: (normal damping, tangential damping,
+    friction). The others are exactly 0.0 on every step, so the contact pass does not add them
+    to the per-particle and per-wall shares (0.0 + x is not folded away without fast-math)."""
+    spring, viscous, kinetic, tdamp = _law_flags(tangential, damping, tangential_damping, dashpot_in_cap)
+    free = viscous or kinetic
+    return damping, (tdamp and spring) or free, spring or free
+
+
 @lru_cache(maxsize=None)
 def _make_interaction(tangential: str, damping: bool, tangential_damping: bool = True,
                       dashpot_in_cap: bool = True):
@@ -32,17 +54,14 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
     kernel), a viscous law (the capped dashpot) or none.
     """
     law = tangential_law(tangential)
-    MINDLIN = law.stiffness is not None      # a spring law (Mindlin-Deresiewicz is one)
-    COULOMB = law.viscous                    # the capped dashpot (the regularised Coulomb law)
-    KINETIC = law.kinetic                    # the full Coulomb limit (the paper's Coulomb law)
+    # a spring law (Mindlin-Deresiewicz is one); the capped dashpot (the regularised Coulomb
+    # law); the full Coulomb limit (the paper's Coulomb law); the tangential dashpot
+    MINDLIN, COULOMB, KINETIC, TDAMP = _law_flags(tangential, damping, tangential_damping,
+                                                  dashpot_in_cap)
     FREE = COULOMB or KINETIC                # history-free: the force's work split by a share
     stiffness = law.stiffness if MINDLIN else _no_stiffness
     DAMPING = damping
     IN_CAP = dashpot_in_cap
-    # the regularised Coulomb force needs its dashpot (the solver makes Dt > 0 for it); the
-    # paper's law already applies the whole limit, so a dashpot inside the cap adds exactly
-    # nothing to it and only the paper's form (outside the cap) adds one
-    TDAMP = damping and (tangential_damping or COULOMB) and not (KINETIC and IN_CAP)
 
     @njit(inline="always", **KERNEL)
     def interact(nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,

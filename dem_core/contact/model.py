@@ -20,7 +20,7 @@ from .columns import (D_APPROACH, D_I, D_J, D_MAX_OVERLAP, L_FRICTION,
                       P_DT, P_E, P_G, P_MU, P_MUR, R_OVERLAP, S_CONTACTS,
                       S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_MAX_OVERLAP, S_SLIDING,
                       S_WALL_CONTACTS, TANGENTIAL_MODELS, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC)  # noqa: F401 - the pass's columns, imported from here
-from .pair import _add_share, _add_wall_share, _make_pair, _record, _row_scratch
+from .pair import _make_pair, _record, _row_scratch, contact_share_adders
 from .spec import ContactSpec
 from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_tangent_stiffness
@@ -42,6 +42,9 @@ def build_contact_pass(spec: ContactSpec):
     """
     pp_touching, pp_ended, pp_energy = _make_pair(spec, spec.tangential)
     pw_touching, pw_ended, pw_energy = _make_pair(spec, spec.wall_tangential)
+    # share adders for the terms each table's law can make (bit for bit the same); a row's sums
+    # hold its touching and its ended contacts' terms
+    pp_share, pp_share_end, (pw_share, pw_wall_share), (pw_share_end, pw_wall_share_end) = contact_share_adders(spec)
     PP_TANG = spec.tangential != "none"
     PW_TANG = spec.wall_tangential != "none"
     ROLLING = spec.rolling
@@ -194,8 +197,7 @@ def build_contact_pass(spec: ContactSpec):
                                         e_td += 0.5 * d_td
                                         e_fr += 0.5 * d_fr
                                         e_sep += 0.5 * released
-                                        _add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr,
-                                                   0.5 * released)
+                                        pp_share_end(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.5 * released)
                                 else:
                                     pp_ended(hist, p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dt)
                                 touch[p] = 0
@@ -232,7 +234,7 @@ def build_contact_pass(spec: ContactSpec):
                             e_nd += 0.5 * d_nd
                             e_td += 0.5 * d_td
                             e_fr += 0.5 * d_fr
-                            _add_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.0)
+                            pp_share(share, j, 0.5 * d_nd, 0.5 * d_td, 0.5 * d_fr, 0.0)
                     if TRACK:
                         touch[p] = 1
                     fx = fn * nx + ftx
@@ -286,7 +288,7 @@ def build_contact_pass(spec: ContactSpec):
                 if ROLLING:
                     roll[i] += rolli
                 if PER_PARTICLE:
-                    _add_share(share, i, e_nd, e_td, e_fr, e_sep)
+                    pp_share_end(share, i, e_nd, e_td, e_fr, e_sep)
             # ---------------------------------------------------------- sphere-wall
             for q in range(wchunk_lo[c], wchunk_hi[c]):
                 i = wpair_i[q]
@@ -311,9 +313,9 @@ def build_contact_pass(spec: ContactSpec):
                             l_td += d_td
                             l_fr += d_fr
                             l_sep += released
-                            _add_wall_share(wacc, w, d_nd, d_td, d_fr, released)
+                            pw_wall_share_end(wacc, w, d_nd, d_td, d_fr, released)
                             if PER_PARTICLE:
-                                _add_share(share, i, d_nd, d_td, d_fr, released)
+                                pw_share_end(share, i, d_nd, d_td, d_fr, released)
                         wtouch[q] = 0
                     if record:
                         wrec[q, R_OVERLAP] = -1.0
@@ -335,9 +337,9 @@ def build_contact_pass(spec: ContactSpec):
                     l_nd += d_nd
                     l_td += d_td
                     l_fr += d_fr
-                    _add_wall_share(wacc, w, d_nd, d_td, d_fr, 0.0)
+                    pw_wall_share(wacc, w, d_nd, d_td, d_fr, 0.0)
                     if PER_PARTICLE:
-                        _add_share(share, i, d_nd, d_td, d_fr, 0.0)
+                        pw_share(share, i, d_nd, d_td, d_fr, 0.0)
                 wtouch[q] = 1
                 fx = fn * nx + ftx
                 fy = fn * ny + fty

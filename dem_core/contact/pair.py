@@ -14,7 +14,7 @@ from .._math import cross3
 from .columns import (L_FRICTION, L_NORMAL_DAMPING, L_SEPARATION, L_TANGENTIAL_DAMPING,
                       PP_FRICTION, PP_NORMAL_DAMPING, PP_SEPARATION, PP_TANGENTIAL_DAMPING, R_FN,
                       R_FT, R_OVERLAP, R_SLIDING, W_DISS)
-from .interaction import _make_interaction
+from .interaction import _make_interaction, increment_terms
 from .spec import ContactSpec
 from .tangential import (has_spring)
 
@@ -172,23 +172,54 @@ def _record(rec, p, fn, ftx, fty, ftz, overlap, sliding):
     rec[p, R_SLIDING] = 1.0 if sliding else 0.0
 
 
-@njit(inline="always", **KERNEL)
-def _add_share(share, k, d_nd, d_td, d_fr, released):
-    """Book dissipation into particle k's share (energy maps)."""
-    share[k, PP_NORMAL_DAMPING] += d_nd
-    share[k, PP_TANGENTIAL_DAMPING] += d_td
-    share[k, PP_FRICTION] += d_fr
-    share[k, PP_SEPARATION] += released
+@lru_cache(maxsize=None)
+def share_adders(normal_damping=True, tangential_damping=True, friction=True, separation=True):
+    """(particle share, wall share): book a contact's ledger increments into particle k's
+    dissipation share (the energy maps) and into wall w's split of the ledger, each term only
+    where the contact law can make it non-zero (``interaction.increment_terms``; the
+    separation term only for a contact that ended). A term left out is exactly 0.0 on every
+    step, and adding 0.0 to a share leaves it as it was, so the shares are the same bit for bit
+    either way; the adds it saves are read-modify-writes to a partner's row."""
+    ND, TD, FR, SEP = normal_damping, tangential_damping, friction, separation
+
+    @njit(inline="always", **KERNEL)
+    def add_share(share, k, d_nd, d_td, d_fr, released):
+        if ND:
+            share[k, PP_NORMAL_DAMPING] += d_nd
+        if TD:
+            share[k, PP_TANGENTIAL_DAMPING] += d_td
+        if FR:
+            share[k, PP_FRICTION] += d_fr
+        if SEP:
+            share[k, PP_SEPARATION] += released
+
+    @njit(inline="always", **KERNEL)
+    def add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
+        if ND:
+            wacc[w, W_DISS + L_NORMAL_DAMPING] += d_nd
+        if TD:
+            wacc[w, W_DISS + L_TANGENTIAL_DAMPING] += d_td
+        if FR:
+            wacc[w, W_DISS + L_FRICTION] += d_fr
+        if SEP:
+            wacc[w, W_DISS + L_SEPARATION] += released
+
+    return add_share, add_wall_share
 
 
-@njit(inline="always", **KERNEL)
-def _add_wall_share(wacc, w, d_nd, d_td, d_fr, released):
-    """Book a sphere-wall contact's ledger increments to wall w (the split of the ledger
-    between sphere-sphere and sphere-wall contacts)."""
-    wacc[w, W_DISS + L_NORMAL_DAMPING] += d_nd
-    wacc[w, W_DISS + L_TANGENTIAL_DAMPING] += d_td
-    wacc[w, W_DISS + L_FRICTION] += d_fr
-    wacc[w, W_DISS + L_SEPARATION] += released
+def contact_share_adders(spec: ContactSpec):
+    """The share adders of the contact pass for ``spec``: (sphere-sphere particle share, the
+    same for an ended contact, (particle, wall) shares of a sphere-wall contact, the same for an
+    ended one)."""
+    pp = increment_terms(spec.tangential, spec.damping, spec.tangential_damping, spec.dashpot_in_cap)
+    pw = increment_terms(spec.wall_tangential, spec.damping, spec.tangential_damping,
+                         spec.dashpot_in_cap)
+    return (share_adders(*pp, False)[0], share_adders(*pp, True)[0], share_adders(*pw, False),
+            share_adders(*pw, True))
+
+
+#: every term (the CUDA kernels)
+_add_share, _add_wall_share = share_adders()
 
 
 @njit(inline="always", **KERNEL)
