@@ -11,8 +11,8 @@ Mindlin tangential law, gravity 9.81 m/s^2 down, fixed dt = 1e-7 s:
   state (``_time_passes``: snapshot, repeated calls with the loop's own arguments, restore):
   contact detection (``Simulation._rebuild``, per call and amortised over the observed rebuild
   interval), forces (the contact pass with the ledger off), ledger (contact pass ledger on minus
-  ledger off, same state, same threads), integration (``opening_kick_drift`` +
-  ``closing_kick``), chunk reduction (``chunks.reduce_overlaps``, more than one thread), other (the rest
+  ledger off, same state, same threads), integration (the fused kick,
+  ``integrate.fused_kick``: a step's closing and the next step's opening half), chunk reduction (``chunks.reduce_overlaps``, more than one thread), other (the rest
   of the step measured by ``advance`` in the same block: wall loads, servo, Verlet test,
   watchdog), output (``RunWriter.sample`` / ``frame`` to a temporary file, per call and at a
   stated cadence);

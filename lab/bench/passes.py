@@ -15,22 +15,21 @@ from .states import _set_threads
 
 def _pass_args(sim):
     """Arguments of the compiled passes exactly as ``stepper.build_stepper``'s loop passes them
-    on a non-sample, non-record step: (contact pass, opening kick-drift, closing kick)."""
+    on a step between two steps of a call (not a sample or record step): (contact pass, the
+    chunk reduction, the fused kick)."""
     P, C, WP, W, K = sim.P, sim.C, sim.WP, sim.W, sim.K
     contact = (P, C, WP, W, K, sim.table, sim.dt, False, False)
-    opening = (P.position, P.velocity, P.velocity_pred, P.spin, P.spin_pred, P.force, P.torque,
-               P.roll_torque, P.inv_mass, P.inv_inertia, sim.gravity, sim.dt, P.ref_position,
-               K.chunk_lo, K.chunk_hi, K.disp)
-    closing = (P.position, P.velocity, P.spin, P.force, P.torque, P.roll_torque,
-               P.roll_strength, P.mass, P.inv_mass, P.inertia, P.inv_inertia, sim.gravity,
-               sim.dt, sim.spec.rolling, False, False, K.chunk_lo, K.chunk_hi, K.kin,
-               K.dissipation)
-    return contact, opening, closing
+    reduction = (K.acc_force, K.acc_torque, K.acc_roll, sim.spec.rolling, K.chunk_lo, K.chunk_hi,
+                 K.span_hi)
+    fused = (P, K, sim.gravity, sim.dt, sim.spec.rolling)
+    return contact, reduction, fused
 
 
-PASSES = ("opening_kick_drift", "contact_pass", "reduce_chunks", "closing_kick")
-# ("reduce_chunks" times the reduction of a step that a fused kick closes, every step of a
-# call but its last: ``chunks.reduce_overlaps``, the partial reduction the fused kick reads)
+PASSES = ("contact_pass", "reduce_chunks", "fused_kick")
+# the passes of every step of an ``advance`` call but its last (a sample step, which closes on
+# its own): the contact pass; "reduce_chunks", the partial reduction the parallel fused kick
+# reads (``chunks.reduce_overlaps``; more than one chunk only); "fused_kick", the closing half
+# kick of the step and the opening half kick and drift of the next (``integrate.fused_kick``)
 
 
 def _snapshot(sim) -> list:
@@ -47,40 +46,36 @@ def _restore(snap) -> None:
 def _time_passes(sim, n_reps: int) -> dict:
     """Time the step loop's compiled passes one by one on the live state [s per call].
 
-    ``n_reps`` times: opening kick-drift, contact pass, chunk reduction (more than one chunk),
-    closing kick, each called with the step loop's own arguments and timed alone. The state
+    ``n_reps`` times: the contact pass, the partial chunk reduction (more than one chunk) and
+    the fused kick (closing half kick, opening half kick and drift), each called with the step
+    loop's own arguments and timed alone. The state
     is snapshotted first and restored afterwards, so the simulation continues exactly where it
     was (the repetitions are not physical steps: no Verlet test, no wall loads).
     """
     from dem_core.chunks import reduce_overlaps
-    from dem_core.integrate import integrators
+    from dem_core.integrate import fused_kick
 
-    opening_kick_drift, closing_kick = integrators(sim.spec.parallel)
-
+    fused = fused_kick(sim.spec.parallel)
     K = sim.K
     clock = time.perf_counter
     times = {p: [] for p in PASSES}
-    contact, opening, closing = _pass_args(sim)
-    multi = K.chunk_lo.shape[0] > 1
-    rolling = sim.spec.rolling
+    contact, reduction, kick = _pass_args(sim)
+    # the step loop reduces partially only for the parallel kick (``stepper``)
+    multi = K.chunk_lo.shape[0] > 1 and sim.spec.parallel
     snap = _snapshot(sim)
     try:
         for _ in range(n_reps):
             t0 = clock()
-            opening_kick_drift(*opening)
-            t1 = clock()
             sim._contact_pass(*contact)
-            t2 = clock()
+            t1 = clock()
             if multi:
-                reduce_overlaps(K.acc_force, K.acc_torque, K.acc_roll, rolling, K.chunk_lo,
-                                K.chunk_hi, K.span_hi)
+                reduce_overlaps(*reduction)
+            t2 = clock()
+            fused(*kick)
             t3 = clock()
-            closing_kick(*closing)
-            t4 = clock()
-            times["opening_kick_drift"].append(t1 - t0)
-            times["contact_pass"].append(t2 - t1)
-            times["reduce_chunks"].append(t3 - t2 if multi else 0.0)
-            times["closing_kick"].append(t4 - t3)
+            times["contact_pass"].append(t1 - t0)
+            times["reduce_chunks"].append(t2 - t1 if multi else 0.0)
+            times["fused_kick"].append(t3 - t2)
     finally:
         _restore(snap)
     sim._record_valid = False

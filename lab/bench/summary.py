@@ -29,7 +29,8 @@ def _split_table(state: dict, key: str, cadence: dict) -> dict | None:
     per_rebuild = c["rebuild_seconds"]["median"]
     interval = steps_run / nreb if nreb else None
     detection = per_rebuild / interval if interval else per_rebuild / steps_run
-    integration = p["opening_kick_drift"] + p["closing_kick"]
+    # the fused kick (a run of git 9b24ade or later); the split kicks in an older benchmark file
+    integration = p["fused_kick"] if "fused_kick" in p else p["opening_kick_drift"] + p["closing_kick"]
     reduction = p["reduce_chunks"]
     other = step - contact - integration - reduction   # wall loads, servo, Verlet test, watchdog
     out = state.get("output")
