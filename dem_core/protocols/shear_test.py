@@ -202,11 +202,12 @@ class ShearTest:
             center = sim.W.center[cap].copy()
             center[2] = zmax + 0.25 * float(P.radius.max())
             sim.move_wall("top", center)
-            sim.set_wall_servo("top", target, relax=pr["servo_relax"], max_speed=pr["servo_max_speed"])
+            sim.set_wall_servo("top", target, relax=pr["servo_relax"], max_speed=self._approach_speed())
         tol = float(pr["consolidation_tolerance"])
         ratio = float(pr["kinetic_ratio"])
 
         def done(s):
+            self._end_approach(target)
             e = s.energies()
             ek = e[E_KT]     # free spins of frictionless spheres never decay
             load = self.cap_load()
@@ -224,6 +225,30 @@ class ShearTest:
                                   f"{self.cap_load():.4g} N vs target {target:.4g} N; raise "
                                   "protocol.max_consolidation_time or check the servo", step=sim.step)
         self._measure_sample()
+
+    def _approach_speed(self):
+        """The cap's speed limit while it approaches the sample [m/s]: the larger of
+        ``protocol.servo_approach_speed`` and ``protocol.servo_max_speed``."""
+        pr = self.protocol
+        return max(float(pr["servo_approach_speed"]), float(pr["servo_max_speed"]))
+
+    def _end_approach(self, target):
+        """At a consolidation sample: once the cap's load has reached
+        ``protocol.servo_approach_load`` of the target, the servo's speed limit drops from the
+        approach speed to ``protocol.servo_max_speed`` for the rest of the test. Until then
+        the cap meets only the loose spheres of the surface, and its speed limit is what sets
+        its speed (the servo's gain would allow more). The switch is checked at every sample, so
+        the cap goes on at the approach speed for at most one sample interval (2e-4 s or less)
+        past the threshold. The speed limit is part of the solver's state, so a resumed run
+        switches where the uninterrupted one did."""
+        pr = self.protocol
+        cap = self.sim.wall_index["top"]
+        vmax = float(pr["servo_max_speed"])
+        if self.sim.W.max_speed[cap] != vmax and self.cap_load() >= float(pr["servo_approach_load"]) * target:
+            self.sim.set_wall_servo("top", target, max_speed=vmax)
+            self.results["approach_end_time"] = self.sim.time
+            self.log(f"cap at {self.cap_load():.4g} N of {target:.4g} N at t = {self.sim.time:.6g} s: "
+                     f"the approach ends, the servo's speed limit is {vmax:.3g} m/s from now on")
 
     def _measure_sample(self):
         sim = self.sim

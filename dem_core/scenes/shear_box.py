@@ -45,12 +45,17 @@ PROTOCOL_DEFAULTS = {
     "preparation_min_steps_per_contact": 10.0,
     "servo_relax": 0.5,
     "servo_max_speed": 0.05,
+    # the cap's speed limit while it comes down onto the sample, until its load reaches
+    # servo_approach_load of the target (then servo_max_speed holds)
+    "servo_approach_speed": 0.25,
+    "servo_approach_load": 0.1,
     "samples": 300,
     "shear_samples": 1000,
     "frames": 12,
 }
 POSITIVE_PROTOCOL = ("max_inertial_number", "consolidation_tolerance", "kinetic_ratio",
-                     "deposition_kinetic_ratio", "servo_relax", "servo_max_speed",
+                     "deposition_kinetic_ratio", "servo_relax", "servo_max_speed", "servo_approach_speed",
+                     "servo_approach_load",
                      "preparation_min_steps_per_contact", "max_deposition_time", "max_consolidation_time")
 
 
@@ -156,6 +161,9 @@ class ShearBox:
         for key in POSITIVE_PROTOCOL:
             if key in pr and not pr[key] > 0:
                 raise SceneError(f"protocol.{key} = {pr[key]!r}: must be positive")
+        if not pr["servo_approach_load"] <= 1:
+            raise SceneError(f"protocol.servo_approach_load = {pr['servo_approach_load']!r}: a fraction "
+                             "of the target load, in (0, 1]")
         for key in ("samples", "shear_samples", "frames"):
             if not pr[key] >= (0 if key == "frames" else 1):
                 raise SceneError(f"protocol.{key} = {pr[key]!r}: must be >= {0 if key == 'frames' else 1}")

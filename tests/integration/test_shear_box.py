@@ -79,6 +79,40 @@ def test_deposition_ends_at_the_first_settled_sample(run):
     assert t[-1] < 1.5 * t_fall
 
 
+def test_cap_approaches_fast_until_it_carries_a_tenth_of_the_load(run):
+    """Consolidation: the cap comes down at the approach speed limit until its load reaches
+    ``servo_approach_load`` of the target, and from the next sample on its speed stays within
+    ``servo_max_speed``, through the rest of the consolidation and the shear."""
+    from dem_core.scenes.shear_box import PROTOCOL_DEFAULTS
+
+    path, _summary = run
+    ds = xr.open_dataset(path)
+    names = [str(n) for n in ds["wall_name"].values]
+    top = names.index("top")
+    target = float(ds.attrs["normal_stress_target"]) * float(ds.attrs["area_A0"])
+    approach, slow = PROTOCOL_DEFAULTS["servo_approach_speed"], PROTOCOL_DEFAULTS["servo_max_speed"]
+    assert approach > slow
+    after = np.flatnonzero(ds["phase"].values >= 1)
+    speed = np.abs(ds["wall_velocity"].values[after, top, 2])
+    load = ds["normal_force"].values[after]
+    reached = np.flatnonzero(load >= PROTOCOL_DEFAULTS["servo_approach_load"] * target)
+    assert reached.size and reached[0] >= 2
+    first = reached[0]
+    # before: the cap falls freely at the approach limit (no contact, no servo gain yet) ...
+    assert speed[:first].max() == pytest.approx(approach, rel=ROUND_OFF)
+    assert np.all(speed[:first] <= approach * (1 + ROUND_OFF))
+    # ... after: never faster than the servo's limit
+    assert np.all(speed[first + 1:] <= slow * (1 + ROUND_OFF))
+
+
+def test_approach_load_must_be_a_fraction():
+    from dem_core.errors import SceneError
+    from dem_core.scenes.shear_box import ShearBox
+
+    with pytest.raises(SceneError, match="servo_approach_load"):
+        ShearBox(Scene.from_toml(DEMO, overrides=SMALL + ["protocol.servo_approach_load=1.5"]))
+
+
 def test_formula5_terms_add_up_and_halves_agree(run):
     path, summary = run
     ds = xr.open_dataset(path)
