@@ -61,7 +61,12 @@ def main(argv=None):
         r.pop("approach_end_time", None)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    out = {"scene": a.scene, "threads": a.threads, "deposition_time": test.results["deposition_time"],
+    import datetime
+    import subprocess
+
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    out = {"git": rev, "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+           "scene": a.scene, "threads": a.threads, "deposition_time": test.results["deposition_time"],
            "deposition_seconds": deposition_seconds, "variants": rows}
     if a.out:
         with open(a.out, "w") as fh:
