@@ -15,8 +15,11 @@ leaves as well as by the time it saves.
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import time
+
+from lab.bench.machine import git_state, machine_info
 
 
 def main(argv=None):
@@ -61,11 +64,8 @@ def main(argv=None):
         r.pop("approach_end_time", None)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    import datetime
-    import subprocess
-
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    out = {"git": rev, "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    out = {"git": git_state(), "machine": machine_info(),
+           "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
            "scene": a.scene, "threads": a.threads, "deposition_time": test.results["deposition_time"],
            "deposition_seconds": deposition_seconds, "variants": rows}
     if a.out:
