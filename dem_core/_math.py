@@ -12,6 +12,11 @@ def cross3(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
+# the series of 1 / sqrt(1 - x) to x^3: below this x its first dropped term, 35/128 x^4, is
+# under 3e-17 (a quarter of an ulp of the factor)
+_ROTATE_SERIES_MAX = 1e-4
+
+
 @njit(**LEAF)
 def rotate_rescale_tangent(fx, fy, fz, nx, ny, nz):
     """Project a tangential spring vector onto the plane normal to unit n, keeping its length.
@@ -19,14 +24,26 @@ def rotate_rescale_tangent(fx, fy, fz, nx, ny, nz):
     The tangent plane turns as a contact rolls; the stored spring force must follow it without
     changing magnitude (LAMMPS ``gk_rotate_rescale_vec``). If the vector lies along n (a
     degenerate turn of 90 degrees) the projection vanishes and the spring is dropped.
+
+    The rescale factor is |f| / |p| = 1 / sqrt(1 - x) with x = (f.n)^2 / |f|^2, the squared
+    sine of the plane's turn since the last step (about (w dt)^2, far below 1e-4 in a
+    contact that rolls). There it is evaluated as its series to x^3, exact to rounding, with
+    1 / |f|^2 taken from the stored spring alone: no division or square root then waits for
+    the new normal, which every other term of the contact's force already waits for. A larger
+    turn takes the direct quotient sqrt(|f|^2 / |p|^2).
     """
     mag2 = fx * fx + fy * fy + fz * fz
     if mag2 == 0.0:
         return 0.0, 0.0, 0.0
+    inv_mag2 = 1.0 / mag2
     proj = fx * nx + fy * ny + fz * nz
     px = fx - proj * nx
     py = fy - proj * ny
     pz = fz - proj * nz
+    x = proj * proj * inv_mag2
+    if x < _ROTATE_SERIES_MAX:
+        scale = 1.0 + x * (0.5 + x * (0.375 + x * 0.3125))
+        return px * scale, py * scale, pz * scale
     pmag2 = px * px + py * py + pz * pz
     if pmag2 <= 1e-30 * mag2:
         return 0.0, 0.0, 0.0

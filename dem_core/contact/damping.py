@@ -39,7 +39,7 @@ _MEAN_TAYLOR_MAX = 0.25     # below this r the truncation error is < 1e-6 of the
 
 
 @njit(**LEAF)
-def dashpot_interval_factor(overlap, half_travel, first):
+def dashpot_interval_factor(overlap, half_travel, first, inv_overlap):
     """<delta^(1/4)> / delta^(1/4) over the interval a velocity-Verlet force acts for [1].
 
     The kicks apply the force of step n for dt/2 on either side of t(n), i.e. over
@@ -56,7 +56,8 @@ def dashpot_interval_factor(overlap, half_travel, first):
     interval starts at the touch, lo = 0 (the impulse since first contact). Away from the
     touch (half_travel < delta / 4) the even Taylor series of the same mean is used (exact to
     1e-6 of the coefficient, and free of the cancellation in hi^(5/4) - lo^(5/4)); a contact
-    at rest gets 1.
+    at rest gets 1. ``inv_overlap`` is 1 / delta, which the contact pass has at hand (the
+    series then needs no division of its own).
     """
     if not half_travel > 0.0:
         return 1.0
@@ -65,7 +66,7 @@ def dashpot_interval_factor(overlap, half_travel, first):
         lo = 0.0 if first else max(overlap - half_travel, 0.0)
         mean = (hi * math.sqrt(math.sqrt(hi)) - lo * math.sqrt(math.sqrt(lo))) / (2.5 * half_travel)
         return mean / math.sqrt(math.sqrt(overlap))
-    r = half_travel / overlap
+    r = half_travel * inv_overlap
     r2 = r * r
     return 1.0 + r2 * (_MEAN_C2 + _MEAN_C4 * r2)
 

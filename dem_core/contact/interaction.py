@@ -13,7 +13,7 @@ from .._math import rotate_rescale_tangent
 from .damping import dashpot_interval_factor, viscous_coefficient
 from .normal import hertz_force
 from .tangential import (cap_total_force, coulomb_force, coulomb_kinetic_force,
-                         mean_sqrt_r_overlap, mindlin_update,
+                         mean_sqrt_r_overlap_step, mindlin_update,
                          tangential_law)
 
 
@@ -80,6 +80,8 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         cap's share of cap + dashpot for the paper's), approach = -v_n [m/s].
         """
         sqrt_ro = math.sqrt(r_eff * overlap)
+        # 1 / delta, for the series of the dashpot's and the spring's step means
+        inv_overlap = 1.0 / overlap
         fn_el = hertz_force(overlap, sqrt_ro, e_eff)
         vn_p = vpx * nx + vpy * ny + vpz * nz
         # overlap at the previous step, from this step's relative displacement: negative on
@@ -90,7 +92,8 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
         g_mean = 1.0
         if DAMPING:
             # the dashpots' delta^(1/4) averaged over the interval the kicks apply them for
-            g_mean = dashpot_interval_factor(overlap, 0.5 * abs(ds_n), overlap_prev < 0.0)
+            g_mean = dashpot_interval_factor(overlap, 0.5 * abs(ds_n), overlap_prev < 0.0,
+                                             inv_overlap)
             fn = fn_el - g_mean * viscous_coefficient(dn, m_eff, e_eff, sqrt_ro) * vn_p
             if fn < 0.0:
                 fn = 0.0
@@ -122,7 +125,8 @@ def _make_interaction(tangential: str, damping: bool, tangential_damping: bool =
                 # step on which the contact began loads the spring only from the touch on)
                 nsx, nsy, nsz, slip_work, sliding = mindlin_update(
                     ox, oy, oz,
-                    stiffness(mean_sqrt_r_overlap(r_eff, overlap_prev, overlap), g_eff),
+                    stiffness(mean_sqrt_r_overlap_step(sqrt_ro, inv_overlap, r_eff, overlap_prev,
+                                                       overlap), g_eff),
                     dsx - ds_n * nx, dsy - ds_n * ny, dsz - ds_n * nz, cap)
                 if TDAMP:
                     fdx = -ct * vtpx

@@ -124,14 +124,13 @@ def build_contact_pass(spec: ContactSpec):
             n_wcont = 0
             n_slide = 0
             max_ov = 0.0
-            max_i = -1
-            max_j = -1
+            max_i = max_j = -1
             max_app = 0.0
             # ---------------------------------------------------------- sphere-sphere
             # each row in two sweeps: the first lists, with no branch on the distance test, the
-            # slots that need work (touching, or touching until this step), the second works
-            # them in the row's order (the same sums in the same order)
-            work_slot, work_dist2 = _row_scratch(row_start, chunk_lo[c], chunk_hi[c])
+            # slots that need work (touching, or until this step) and 1 / distance (in a short
+            # loop that overlaps its iterations), the second works them in order (the same sums)
+            work_slot, work_dist, work_inv = _row_scratch(row_start, chunk_lo[c], chunk_hi[c])
             for i in range(chunk_lo[c], chunk_hi[c]):
                 xi = position[i, 0]
                 yi = position[i, 1]
@@ -165,15 +164,17 @@ def build_contact_pass(spec: ContactSpec):
                         if not needed:
                             rec[p, R_OVERLAP] = -1.0
                     work_slot[n_work] = p
-                    work_dist2[n_work] = dist2
+                    work_dist[n_work] = dist = math.sqrt(dist2)
+                    work_inv[n_work] = 1.0 / dist
                     n_work += 1 if needed else 0
                 for w_k in range(n_work):
                     p = work_slot[w_k]
-                    dist2 = work_dist2[w_k]
+                    dist = work_dist[w_k]
                     j = pair_j[p]
                     dx = xi - position[j, 0]
                     dy = yi - position[j, 1]
                     dz = zi - position[j, 2]
+                    dist2 = dx * dx + dy * dy + dz * dz     # the first sweep's, recomputed
                     rj = radius[j]
                     sum_r = ri + rj
                     if dist2 >= sum_r * sum_r:
@@ -204,8 +205,7 @@ def build_contact_pass(spec: ContactSpec):
                         if record:
                             rec[p, R_OVERLAP] = -1.0
                         continue
-                    dist = math.sqrt(dist2)
-                    inv = 1.0 / dist
+                    inv = work_inv[w_k]
                     nx = dx * inv
                     ny = dy * inv
                     nz = dz * inv

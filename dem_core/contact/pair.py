@@ -224,12 +224,13 @@ _add_share, _add_wall_share = share_adders()
 
 @njit(inline="always", **KERNEL)
 def _row_scratch(row_start, lo, hi):
-    """Scratch for the two sweeps of a row of particles [lo, hi): slot indices and squared
-    distances, as long as the longest row. Allocated per chunk and step on purpose (two small
-    allocations against a 3 ms step): rows of a scratch preallocated with the Verlet list ran at
-    0.92 and 0.93 x this in two lockstep runs (reports/bench/notes.md)."""
+    """Scratch for the two sweeps of a row of particles [lo, hi): slot indices, centre
+    distances and their reciprocals, as long as the longest row. Allocated per chunk and step
+    on purpose (three small allocations against a 3 ms step): rows of a scratch preallocated
+    with the Verlet list ran at 0.92 and 0.93 x this in two lockstep runs
+    (reports/bench/notes.md)."""
     longest = 0
     for i in range(lo, hi):
         if row_start[i + 1] - row_start[i] > longest:
             longest = row_start[i + 1] - row_start[i]
-    return np.empty(longest, np.int64), np.empty(longest, np.float64)
+    return np.empty(longest, np.int64), np.empty(longest, np.float64), np.empty(longest, np.float64)

@@ -68,6 +68,32 @@ def mean_sqrt_r_overlap(r_eff, overlap_start, overlap_end):
     return (2.0 / 3.0) * (math.sqrt(r_eff * pb) * pb - math.sqrt(r_eff * pa) * pa) / (b - a)
 
 
+# the series of g(v) = int_0^1 sqrt(1 + v t) dt to v^4 (coefficients C(1/2, k) / (k + 1)):
+# below this |v| its first dropped term, 7/1536 v^5, is under 5e-18 of g
+_STEP_SERIES_MAX = 1e-3
+_G1 = 1.0 / 4.0
+_G2 = -1.0 / 24.0
+_G3 = 1.0 / 64.0
+_G4 = -1.0 / 128.0
+
+
+@njit(**LEAF)
+def mean_sqrt_r_overlap_step(sqrt_r_overlap, inv_overlap, r_eff, overlap_start, overlap_end):
+    """``mean_sqrt_r_overlap(r_eff, overlap_start, overlap_end)`` for a contact whose
+    sqrt(R* delta) and 1 / delta at the end of the step are already known.
+
+    The mean is sqrt(R* delta_end) g(v) with v = (delta_start - delta_end) / delta_end and
+    g(v) = int_0^1 sqrt(1 + v t) dt. While the overlap changes by less than 1e-3 of itself in
+    a step (every step of a contact but its first few) g is its series to v^4, exact to
+    rounding, so the stiffness needs no square root or division of its own after the step's
+    overlap is known. Larger changes take ``mean_sqrt_r_overlap``.
+    """
+    v = (overlap_start - overlap_end) * inv_overlap
+    if abs(v) < _STEP_SERIES_MAX:
+        return sqrt_r_overlap * (1.0 + v * (_G1 + v * (_G2 + v * (_G3 + v * _G4))))
+    return mean_sqrt_r_overlap(r_eff, overlap_start, overlap_end)
+
+
 @njit(**LEAF)
 def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     """Increment a tangential spring force by a tangential displacement and apply Coulomb.
@@ -87,13 +113,15 @@ def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     tx = fx - kt * dux
     ty = fy - kt * duy
     tz = fz - kt * duz
-    mag = math.sqrt(tx * tx + ty * ty + tz * tz)
-    if mag > cap:
+    mag2 = tx * tx + ty * ty + tz * tz
+    # the test on squares: a sticking contact needs no square root
+    if mag2 > cap * cap:
+        mag = math.sqrt(mag2)
         scale = cap / mag
         slip_work = 0.0
         if kt > 0.0:
             start = math.sqrt(fx * fx + fy * fy + fz * fz)
-            slip_work = 0.5 * (start + cap) * (mag - cap) / kt
+            slip_work = 0.5 * (start + cap) * max(mag - cap, 0.0) / kt
         return tx * scale, ty * scale, tz * scale, slip_work, True
     return tx, ty, tz, 0.0, False
 

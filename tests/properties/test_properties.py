@@ -11,7 +11,8 @@ from dem_core._math import rotate_rescale_tangent
 from dem_core.contact.normal import hertz_energy, hertz_force
 from dem_core.contact.rolling import rolling_projection
 from dem_core.contact.damping import dashpot_interval_factor
-from dem_core.contact.tangential import cap_total_force, coulomb_force, mean_sqrt_r_overlap, mindlin_update
+from dem_core.contact.tangential import (cap_total_force, coulomb_force, mean_sqrt_r_overlap,
+                                        mean_sqrt_r_overlap_step, mindlin_update)
 from tolerances import (ANTIPARALLEL, DASHPOT_MEAN, DROPPED_SPRING, FEW_ULP, FLOOR, MINDLIN_MEAN, QUADRATURE, ROUND_OFF,
                         SLIP_WORK)
 
@@ -159,7 +160,7 @@ def test_dashpot_interval_factor_is_the_mean_over_the_kick_interval(overlap, rat
     half = ratio * overlap
     if first and half < 0.5 * overlap:
         half = 0.5 * overlap + half   # a first step: the previous step was open, so s > delta / 2
-    got = dashpot_interval_factor(overlap, half, first)
+    got = dashpot_interval_factor(overlap, half, first, 1.0 / overlap)
     hi = overlap + half
     if half == 0.0:
         expected = 1.0
@@ -193,3 +194,37 @@ def test_dashpot_inside_the_cap_never_exceeds_coulomb_and_dissipates(spring, das
     assert np.dot(applied, dashpot) >= -ROUND_OFF * norm(dashpot) * (norm(s) + norm(dashpot))
     if not limited:
         assert tuple(applied) == tuple(dashpot)
+
+
+@PROFILE
+@given(f=st.tuples(magnitudes(1e-9, 1e3), magnitudes(1e-9, 1e3), magnitudes(1e-9, 1e3)),
+       n0=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+       turn=st.floats(0.0, 2e-2))
+def test_rotation_series_is_the_direct_quotient_to_rounding(f, n0, turn):
+    # the spring in the old tangent plane, the normal turned by an angle of about `turn`
+    # (below 1e-2 the series of the rescale factor is taken, above it the direct quotient)
+    n0 = np.array(n0)
+    if np.linalg.norm(n0) < 0.1:
+        return
+    n0 /= np.linalg.norm(n0)
+    raw = norm(f)
+    f = np.array(f) - np.dot(f, n0) * n0
+    size = np.linalg.norm(f)
+    if size <= 1e-6 * raw:
+        return                       # f was along n0: what is left is round-off, not a spring
+    n = n0 + turn * f / size
+    n /= np.linalg.norm(n)
+    got = np.array(rotate_rescale_tangent(*f, *n))
+    p = f - np.dot(f, n) * n
+    direct = p * math.sqrt(np.dot(f, f) / np.dot(p, p))
+    assert np.allclose(got, direct, rtol=FEW_ULP, atol=FEW_ULP * size)
+
+
+@PROFILE
+@given(end=st.floats(1e-12, 1e-4), change=st.floats(-2e-3, 2e-3), r_eff=st.floats(1e-5, 1e-2))
+def test_step_mean_from_the_end_overlap_is_the_mean_over_the_step(end, change, r_eff):
+    # the contact pass's form of the spring's step mean (series in the overlap's relative
+    # change while it is below 1e-3, the general mean beyond) against the general mean
+    start = end * (1.0 + change)
+    got = mean_sqrt_r_overlap_step(math.sqrt(r_eff * end), 1.0 / end, r_eff, start, end)
+    assert math.isclose(got, mean_sqrt_r_overlap(r_eff, start, end), rel_tol=FEW_ULP)
