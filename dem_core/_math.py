@@ -12,8 +12,8 @@ def cross3(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-# the series of 1 / sqrt(1 - x) to x^3: below this x its first dropped term, 35/128 x^4, is
-# under 3e-17 (a quarter of an ulp of the factor)
+# the series of 1 / sqrt(1 - x) to x^3: below this x the terms it drops (35/128 x^4 and on)
+# are under 3e-17, about an eighth of an ulp of the factor
 _ROTATE_SERIES_MAX = 1e-4
 
 
@@ -25,9 +25,9 @@ def rotate_rescale_tangent(fx, fy, fz, nx, ny, nz):
     changing magnitude (LAMMPS ``gk_rotate_rescale_vec``). If the vector lies along n (a
     degenerate turn of 90 degrees) the projection vanishes and the spring is dropped.
 
-    The rescale factor is |f| / |p| = 1 / sqrt(1 - x) with x = (f.n)^2 / |f|^2, the squared
-    sine of the plane's turn since the last step (about (w dt)^2, far below 1e-4 in a
-    contact that rolls). There it is evaluated as its series to x^3, exact to rounding, with
+    The rescale factor is |f| / |p| = 1 / sqrt(1 - x) with x = (f.n)^2 / |f|^2, at most the
+    squared sine of the angle the line of centres turned through since the last step (about
+    (omega dt)^2 for its turn rate omega: far below 1e-4 in a contact that rolls). There it is evaluated as its series to x^3, exact to rounding, with
     1 / |f|^2 taken from the stored spring alone: no division or square root then waits for
     the new normal, which every other term of the contact's force already waits for. A larger
     turn takes the direct quotient sqrt(|f|^2 / |p|^2).

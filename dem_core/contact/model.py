@@ -128,8 +128,8 @@ def build_contact_pass(spec: ContactSpec):
             max_app = 0.0
             # ---------------------------------------------------------- sphere-sphere
             # each row in two sweeps: the first lists, with no branch on the distance test, the
-            # slots that need work (touching, or until this step) and 1 / distance (in a short
-            # loop that overlaps its iterations), the second works them in order (the same sums)
+            # slots that need work (touching, or until this step) with the distance and 1 / it (a
+            # short loop that overlaps its iterations), the second works them in order (same sums)
             work_slot, work_dist, work_inv = _row_scratch(row_start, chunk_lo[c], chunk_hi[c])
             for i in range(chunk_lo[c], chunk_hi[c]):
                 xi = position[i, 0]
@@ -174,10 +174,10 @@ def build_contact_pass(spec: ContactSpec):
                     dx = xi - position[j, 0]
                     dy = yi - position[j, 1]
                     dz = zi - position[j, 2]
-                    dist2 = dx * dx + dy * dy + dz * dz     # the first sweep's, recomputed
                     rj = radius[j]
                     sum_r = ri + rj
-                    if dist2 >= sum_r * sum_r:
+                    overlap = sum_r - dist
+                    if not overlap > 0.0:
                         if TRACK:
                             if touch[p]:
                                 if LEDGER:
@@ -209,7 +209,6 @@ def build_contact_pass(spec: ContactSpec):
                     nx = dx * inv
                     ny = dy * inv
                     nz = dz * inv
-                    overlap = sum_r - dist
                     mj = material[j]
                     r_eff = ri * rj / sum_r
                     (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pp_touching(

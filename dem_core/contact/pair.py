@@ -226,7 +226,7 @@ _add_share, _add_wall_share = share_adders()
 def _row_scratch(row_start, lo, hi):
     """Scratch for the two sweeps of a row of particles [lo, hi): slot indices, centre
     distances and their reciprocals, as long as the longest row. Allocated per chunk and step
-    on purpose (three small allocations against a 3 ms step): rows of a scratch preallocated
+    on purpose (three small allocations against a step of a millisecond or more): rows of a scratch preallocated
     with the Verlet list ran at 0.92 and 0.93 x this in two lockstep runs
     (reports/bench/notes.md)."""
     longest = 0

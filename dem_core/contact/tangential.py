@@ -84,9 +84,10 @@ def mean_sqrt_r_overlap_step(sqrt_r_overlap, inv_overlap, r_eff, overlap_start, 
 
     The mean is sqrt(R* delta_end) g(v) with v = (delta_start - delta_end) / delta_end and
     g(v) = int_0^1 sqrt(1 + v t) dt. While the overlap changes by less than 1e-3 of itself in
-    a step (every step of a contact but its first few) g is its series to v^4, exact to
-    rounding, so the stiffness needs no square root or division of its own after the step's
-    overlap is known. Larger changes take ``mean_sqrt_r_overlap``.
+    a step (enduring, slowly loaded contacts; the steps of an impact mostly do not) g is its
+    series to v^4, exact to rounding, and the stiffness needs no square root or division of its
+    own once the step's overlap and its reciprocal are known. Larger changes take
+    ``mean_sqrt_r_overlap``.
     """
     v = (overlap_start - overlap_end) * inv_overlap
     if abs(v) < _STEP_SERIES_MAX:
@@ -114,15 +115,17 @@ def mindlin_update(fx, fy, fz, kt, dux, duy, duz, cap):
     ty = fy - kt * duy
     tz = fz - kt * duz
     mag2 = tx * tx + ty * ty + tz * tz
-    # the test on squares: a sticking contact needs no square root
-    if mag2 > cap * cap:
+    # squares first, with a margin far above rounding, so that a sticking contact needs no
+    # square root; the test inside decides as |F_trial| > cap, exactly
+    if mag2 > cap * cap * 0.9999999:
         mag = math.sqrt(mag2)
-        scale = cap / mag
-        slip_work = 0.0
-        if kt > 0.0:
-            start = math.sqrt(fx * fx + fy * fy + fz * fz)
-            slip_work = 0.5 * (start + cap) * max(mag - cap, 0.0) / kt
-        return tx * scale, ty * scale, tz * scale, slip_work, True
+        if mag > cap:
+            scale = cap / mag
+            slip_work = 0.0
+            if kt > 0.0:
+                start = math.sqrt(fx * fx + fy * fy + fz * fz)
+                slip_work = 0.5 * (start + cap) * (mag - cap) / kt
+            return tx * scale, ty * scale, tz * scale, slip_work, True
     return tx, ty, tz, 0.0, False
 
 
