@@ -42,7 +42,9 @@ def _open_chunk(lo, hi, position, velocity, velocity_pred, spin, spin_pred, forc
     displacement since the last neighbour build."""
     half = 0.5 * dt
     worst = 0.0
-    for i in range(lo, hi):
+    # uint32 particle indices, as in the contact pass (no negative-index wraparound per access)
+    for i_s in range(lo, hi):
+        i = np.uint32(i_s)
         im = inv_mass[i]
         ii = inv_inertia[i]
         d2 = 0.0
@@ -124,7 +126,8 @@ def _close_chunk(c, position, velocity, spin, force, torque, roll_torque, roll_s
     d_roll = 0.0
     vmax2 = 0.0
     imax = -1
-    for i in range(chunk_lo[c], chunk_hi[c]):
+    for i_s in range(chunk_lo[c], chunk_hi[c]):
+        i = np.uint32(i_s)
         im = inv_mass[i]
         ii = inv_inertia[i]
         if rolling:
@@ -194,7 +197,14 @@ def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, for
     vmax2 = 0.0
     imax = -1
     worst = 0.0
-    for i in range(chunk_lo[c], chunk_hi[c]):
+    # flat views, index 3 i + k (no row stride kept per array; spin and the rolling torque keep
+    # their (n, 3) form for the rolling step)
+    x_f, v_f, vp_f = position.reshape(-1), velocity.reshape(-1), velocity_pred.reshape(-1)
+    w_f, wp_f, rt_f = spin.reshape(-1), spin_pred.reshape(-1), roll_torque.reshape(-1)
+    f_f, t_f, ref_f = force.reshape(-1), torque.reshape(-1), ref_position.reshape(-1)
+    for i_s in range(chunk_lo[c], chunk_hi[c]):
+        i = np.uint32(i_s)
+        i3 = 3 * i
         im = inv_mass[i]
         ii = inv_inertia[i]
         if rolling:
@@ -203,23 +213,23 @@ def _close_open_chunk(c, position, velocity, velocity_pred, spin, spin_pred, for
         v2 = 0.0
         d2 = 0.0
         for k in range(3):
-            a = force[i, k] * im + gravity[k]
+            a = f_f[i3 + k] * im + gravity[k]
             # (0.5 a) dt is half * a bit for bit, but a distinct expression: LLVM then fuses
             # this product into the addition as it does in ``_close_chunk`` (a shared product
             # would be rounded first)
-            v_full = velocity[i, k] + (0.5 * a) * dt
+            v_full = v_f[i3 + k] + (0.5 * a) * dt
             v2 += v_full * v_full
             v = v_full + half * a
-            velocity[i, k] = v
-            x = position[i, k] + dt * v
-            position[i, k] = x
-            velocity_pred[i, k] = v + half * a
-            w_full = spin[i, k] + half * (torque[i, k] + roll_torque[i, k]) * ii
-            alpha = (torque[i, k] + roll_torque[i, k]) * ii
+            v_f[i3 + k] = v
+            x = x_f[i3 + k] + dt * v
+            x_f[i3 + k] = x
+            vp_f[i3 + k] = v + half * a
+            w_full = w_f[i3 + k] + half * (t_f[i3 + k] + rt_f[i3 + k]) * ii
+            alpha = (t_f[i3 + k] + rt_f[i3 + k]) * ii
             w = w_full + half * alpha
-            spin[i, k] = w
-            spin_pred[i, k] = w + half * alpha
-            dd = x - ref_position[i, k]
+            w_f[i3 + k] = w
+            wp_f[i3 + k] = w + half * alpha
+            dd = x - ref_f[i3 + k]
             d2 += dd * dd
         if not (v2 <= vmax2):
             vmax2 = v2

@@ -233,6 +233,23 @@ def transfer_wall_history(order, old_wpair_i, old_wpair_w, old_hist, old_touch, 
     return carried
 
 
+#: the contact pass and the kicks index particles and list slots as unsigned 32-bit integers
+#: (no negative-index wraparound on each array access: 7 % of a step on dense_11700); the
+#: partner list stores particle indices as int32
+MAX_PARTICLES = 2 ** 31 - 1
+MAX_SLOTS = 2 ** 32 - 1
+
+
+def _check_index_range(n_particles, n_slots):
+    """Refuse a scene the 32-bit indices of the kernels cannot address (instead of a silent
+    wraparound)."""
+    if n_particles > MAX_PARTICLES or n_slots > MAX_SLOTS:
+        from .errors import SceneError
+        raise SceneError(f"{n_particles:,} particles and {n_slots:,} pairs in a Verlet list: the "
+                         f"kernels index at most {MAX_PARTICLES:,} particles and {MAX_SLOTS:,} "
+                         "pairs (32-bit indices); split the scene or shrink the skin")
+
+
 def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
     """A rebuild of both Verlet lists at the current positions: the particles renumbered in cell
     order (their per-particle dissipation with them), the sphere-sphere list (CSR, j > i) and the
@@ -258,6 +275,7 @@ def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
     row_start = np.zeros(n + 1, np.int64)
     np.cumsum(row_count, out=row_start[1:])
     m = int(row_start[-1])
+    _check_index_range(n, m)
     hw = spec.history_width
     cap = max(m, 1)
     pair_j = np.empty(cap, np.int32)
@@ -271,6 +289,7 @@ def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
     C = Pairs(row_start=row_start, pair_j=pair_j, hist=hist, touch=touch, rec=np.zeros((cap, N_REC)))
     args = (P.position, P.radius, skin, W.center, W.axis1, W.axis2, W.normal, W.half)
     mw = build_wall_pairs(*args, np.zeros(0, np.int32), np.zeros(0, np.int32), True)
+    _check_index_range(n, mw)
     wcap = max(mw, 1)
     wi = np.zeros(wcap, np.int32)
     ww = np.zeros(wcap, np.int32)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import numpy as np
 from numba import njit, prange
 
 from .._config import KERNEL
@@ -54,11 +55,11 @@ def build_contact_pass(spec: ContactSpec):
 
     @njit(parallel=spec.parallel, **KERNEL)
     def contact_pass(P, C, WP, W, K, table, dt, sample, record):
-        position = P.position
-        velocity = P.velocity
-        velocity_pred = P.velocity_pred
-        spin = P.spin
-        spin_pred = P.spin_pred
+        position = P.position.reshape(-1)
+        velocity = P.velocity.reshape(-1)
+        velocity_pred = P.velocity_pred.reshape(-1)
+        spin = P.spin.reshape(-1)
+        spin_pred = P.spin_pred.reshape(-1)
         radius = P.radius
         mass = P.mass
         material = P.material
@@ -72,13 +73,8 @@ def build_contact_pass(spec: ContactSpec):
         whist = WP.hist
         wtouch = WP.touch
         wrec = WP.rec
-        wall_center = W.center
-        wall_axis1 = W.axis1
-        wall_axis2 = W.axis2
-        wall_normal = W.normal
-        wall_half = W.half
-        wall_velocity = W.velocity
-        wall_material = W.material
+        wall_center, wall_axis1, wall_axis2, wall_normal = W.center, W.axis1, W.axis2, W.normal
+        wall_half, wall_velocity, wall_material = W.half, W.velocity, W.material
         # plain local arrays inside the parallel loop: a parfor does not write reliably through
         # the fields of a tuple (the two-thread pass lost its sample counts that way)
         chunk_lo = K.chunk_lo
@@ -97,8 +93,8 @@ def build_contact_pass(spec: ContactSpec):
         n_chunks = chunk_lo.shape[0]
         n_wall = wall_center.shape[0]
         for c in prange(n_chunks):
-            force = acc_force[c]
-            torque = acc_torque[c]
+            force = acc_force[c].reshape(-1)
+            torque = acc_torque[c].reshape(-1)
             roll = acc_roll[c]
             wacc = acc_wall[c]
             share = dissipation[c]
@@ -107,22 +103,16 @@ def build_contact_pass(spec: ContactSpec):
             # private arrays is never read (see chunks.reduce_chunks)
             for i in range(chunk_lo[c], span_hi[c]):
                 for k in range(3):
-                    force[i, k] = 0.0
-                    torque[i, k] = 0.0
+                    force[3 * i + k] = 0.0
+                    torque[3 * i + k] = 0.0
                 if ROLLING:
                     roll[i] = 0.0
             for w in range(n_wall):
                 for k in range(wacc.shape[1]):
                     wacc[w, k] = 0.0
-            l_nd = 0.0
-            l_td = 0.0
-            l_fr = 0.0
-            l_sep = 0.0
-            s_en = 0.0
-            s_et = 0.0
-            n_cont = 0
-            n_wcont = 0
-            n_slide = 0
+            l_nd = l_td = l_fr = l_sep = 0.0
+            s_en = s_et = 0.0
+            n_cont = n_wcont = n_slide = 0
             max_ov = 0.0
             max_i = max_j = -1
             max_app = 0.0
@@ -131,12 +121,16 @@ def build_contact_pass(spec: ContactSpec):
             # slots that need work (touching, or until this step) with the distance and 1 / it (a
             # short loop that overlaps its iterations), the second works them in order (same sums)
             work_slot, work_dist, work_inv = _row_scratch(row_start, chunk_lo[c], chunk_hi[c])
-            for i in range(chunk_lo[c], chunk_hi[c]):
-                xi = position[i, 0]
-                yi = position[i, 1]
-                zi = position[i, 2]
+            # indices as uint32 (i, j, p, q, materials; a signed one is wrapped for negative values
+            # at each access) and (n, 3) arrays as flat views, 3 i + k (reports/bench/notes.md)
+            for i_s in range(chunk_lo[c], chunk_hi[c]):
+                i = np.uint32(i_s)
+                i3 = 3 * i
+                xi = position[i3]
+                yi = position[i3 + 1]
+                zi = position[i3 + 2]
                 ri = radius[i]
-                mi = material[i]
+                mi = np.uint32(material[i])
                 # i's sums over its row, kept in registers and added once at the row's end
                 fix = 0.0
                 fiy = 0.0
@@ -150,11 +144,13 @@ def build_contact_pass(spec: ContactSpec):
                 e_fr = 0.0
                 e_sep = 0.0
                 n_work = 0
-                for p in range(row_start[i], row_start[i + 1]):
-                    j = pair_j[p]
-                    dx = xi - position[j, 0]
-                    dy = yi - position[j, 1]
-                    dz = zi - position[j, 2]
+                for p_s in range(row_start[i_s], row_start[i_s + 1]):
+                    p = np.uint32(p_s)
+                    j = np.uint32(pair_j[p])
+                    j3 = 3 * j
+                    dx = xi - position[j3]
+                    dy = yi - position[j3 + 1]
+                    dz = zi - position[j3 + 2]
                     sum_r = ri + radius[j]
                     dist2 = dx * dx + dy * dy + dz * dz
                     needed = not dist2 >= sum_r * sum_r
@@ -170,10 +166,11 @@ def build_contact_pass(spec: ContactSpec):
                 for w_k in range(n_work):
                     p = work_slot[w_k]
                     dist = work_dist[w_k]
-                    j = pair_j[p]
-                    dx = xi - position[j, 0]
-                    dy = yi - position[j, 1]
-                    dz = zi - position[j, 2]
+                    j = np.uint32(pair_j[p])
+                    j3 = 3 * j
+                    dx = xi - position[j3]
+                    dy = yi - position[j3 + 1]
+                    dz = zi - position[j3 + 2]
                     rj = radius[j]
                     sum_r = ri + rj
                     overlap = sum_r - dist
@@ -183,12 +180,12 @@ def build_contact_pass(spec: ContactSpec):
                                 if LEDGER:
                                     d_nd, d_td, d_fr, released = pp_ended(
                                         hist, p,
-                                        velocity[i, 0] - velocity[j, 0],
-                                        velocity[i, 1] - velocity[j, 1],
-                                        velocity[i, 2] - velocity[j, 2],
-                                        ri * spin[i, 0] + rj * spin[j, 0],
-                                        ri * spin[i, 1] + rj * spin[j, 1],
-                                        ri * spin[i, 2] + rj * spin[j, 2], dt)
+                                        velocity[i3] - velocity[j3],
+                                        velocity[i3 + 1] - velocity[j3 + 1],
+                                        velocity[i3 + 2] - velocity[j3 + 2],
+                                        ri * spin[i3] + rj * spin[j3],
+                                        ri * spin[i3 + 1] + rj * spin[j3 + 1],
+                                        ri * spin[i3 + 2] + rj * spin[j3 + 2], dt)
                                     l_nd += d_nd
                                     l_td += d_td
                                     l_fr += d_fr
@@ -209,22 +206,22 @@ def build_contact_pass(spec: ContactSpec):
                     nx = dx * inv
                     ny = dy * inv
                     nz = dz * inv
-                    mj = material[j]
+                    mj = np.uint32(material[j])
                     r_eff = ri * rj / sum_r
                     (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pp_touching(
                         hist, p, nx, ny, nz, overlap, r_eff, mass[i] * mass[j] / (mass[i] + mass[j]),
                         table[mi, mj, P_E], table[mi, mj, P_G], table[mi, mj, P_MU],
                         table[mi, mj, P_DN], table[mi, mj, P_DT],
-                        velocity[i, 0] - velocity[j, 0], velocity[i, 1] - velocity[j, 1],
-                        velocity[i, 2] - velocity[j, 2],
-                        ri * spin[i, 0] + rj * spin[j, 0], ri * spin[i, 1] + rj * spin[j, 1],
-                        ri * spin[i, 2] + rj * spin[j, 2],
-                        velocity_pred[i, 0] - velocity_pred[j, 0],
-                        velocity_pred[i, 1] - velocity_pred[j, 1],
-                        velocity_pred[i, 2] - velocity_pred[j, 2],
-                        ri * spin_pred[i, 0] + rj * spin_pred[j, 0],
-                        ri * spin_pred[i, 1] + rj * spin_pred[j, 1],
-                        ri * spin_pred[i, 2] + rj * spin_pred[j, 2], dt)
+                        velocity[i3] - velocity[j3], velocity[i3 + 1] - velocity[j3 + 1],
+                        velocity[i3 + 2] - velocity[j3 + 2],
+                        ri * spin[i3] + rj * spin[j3], ri * spin[i3 + 1] + rj * spin[j3 + 1],
+                        ri * spin[i3 + 2] + rj * spin[j3 + 2],
+                        velocity_pred[i3] - velocity_pred[j3],
+                        velocity_pred[i3 + 1] - velocity_pred[j3 + 1],
+                        velocity_pred[i3 + 2] - velocity_pred[j3 + 2],
+                        ri * spin_pred[i3] + rj * spin_pred[j3],
+                        ri * spin_pred[i3 + 1] + rj * spin_pred[j3 + 1],
+                        ri * spin_pred[i3 + 2] + rj * spin_pred[j3 + 2], dt)
                     if LEDGER:
                         l_nd += d_nd
                         l_td += d_td
@@ -242,18 +239,18 @@ def build_contact_pass(spec: ContactSpec):
                     fix += fx
                     fiy += fy
                     fiz += fz
-                    force[j, 0] -= fx
-                    force[j, 1] -= fy
-                    force[j, 2] -= fz
+                    force[j3] -= fx
+                    force[j3 + 1] -= fy
+                    force[j3 + 2] -= fz
                     if PP_TANG:
                         # torque on i: (-R_i n) x F_t; on j: (+R_j n) x (-F_t)
                         qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
                         qix += qx
                         qiy += qy
                         qiz += qz
-                        torque[j, 0] -= rj * qx
-                        torque[j, 1] -= rj * qy
-                        torque[j, 2] -= rj * qz
+                        torque[j3] -= rj * qx
+                        torque[j3 + 1] -= rj * qy
+                        torque[j3 + 2] -= rj * qz
                     if ROLLING:
                         s = table[mi, mj, P_MUR] * fn_el
                         rolli += s
@@ -277,36 +274,38 @@ def build_contact_pass(spec: ContactSpec):
                         s_et += pp_energy(hist, p)
                     if record:
                         _record(rec, p, fn, ftx, fty, ftz, overlap, sliding)
-                force[i, 0] += fix
-                force[i, 1] += fiy
-                force[i, 2] += fiz
+                force[i3] += fix
+                force[i3 + 1] += fiy
+                force[i3 + 2] += fiz
                 if PP_TANG:
-                    torque[i, 0] -= ri * qix
-                    torque[i, 1] -= ri * qiy
-                    torque[i, 2] -= ri * qiz
+                    torque[i3] -= ri * qix
+                    torque[i3 + 1] -= ri * qiy
+                    torque[i3 + 2] -= ri * qiz
                 if ROLLING:
                     roll[i] += rolli
                 if PER_PARTICLE:
                     pp_share_end(share, i, e_nd, e_td, e_fr, e_sep)
             # ---------------------------------------------------------- sphere-wall
-            for q in range(wchunk_lo[c], wchunk_hi[c]):
-                i = wpair_i[q]
-                w = wpair_w[q]
+            for q_s in range(wchunk_lo[c], wchunk_hi[c]):
+                q = np.uint32(q_s)
+                i = np.uint32(wpair_i[q])
+                i3 = 3 * i
+                w = np.uint32(wpair_w[q])
                 ri = radius[i]
                 # the face (signed distance) or the nearest rim point; a contact starts only in
                 # front of the plane, and one that is driven across it goes on (its overlap past
                 # the radius then stops the run): walls are one-sided, and never let a sphere
                 # through unseen
                 overlap, nx, ny, nz, h = wall_overlap(
-                    position[i, 0], position[i, 1], position[i, 2], wall_center[w], wall_axis1[w],
+                    position[i3], position[i3 + 1], position[i3 + 2], wall_center[w], wall_axis1[w],
                     wall_axis2[w], wall_normal[w], wall_half[w, 0], wall_half[w, 1], ri)
                 if not (overlap > 0.0 and (h > 0.0 or wtouch[q])):
                     if wtouch[q]:
                         d_nd, d_td, d_fr, released = pw_ended(
-                            whist, q, velocity[i, 0] - wall_velocity[w, 0],
-                            velocity[i, 1] - wall_velocity[w, 1],
-                            velocity[i, 2] - wall_velocity[w, 2],
-                            ri * spin[i, 0], ri * spin[i, 1], ri * spin[i, 2], dt)
+                            whist, q, velocity[i3] - wall_velocity[w, 0],
+                            velocity[i3 + 1] - wall_velocity[w, 1],
+                            velocity[i3 + 2] - wall_velocity[w, 2],
+                            ri * spin[i3], ri * spin[i3 + 1], ri * spin[i3 + 2], dt)
                         if LEDGER:
                             l_nd += d_nd
                             l_td += d_td
@@ -319,19 +318,19 @@ def build_contact_pass(spec: ContactSpec):
                     if record:
                         wrec[q, R_OVERLAP] = -1.0
                     continue
-                mi = material[i]
-                mw = wall_material[w]
+                mi = np.uint32(material[i])
+                mw = np.uint32(wall_material[w])
                 (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pw_touching(
                     whist, q, nx, ny, nz, overlap, ri, mass[i],
                     table[mi, mw, P_E], table[mi, mw, P_G], table[mi, mw, P_MU],
                     table[mi, mw, P_DN], table[mi, mw, P_DT],
-                    velocity[i, 0] - wall_velocity[w, 0], velocity[i, 1] - wall_velocity[w, 1],
-                    velocity[i, 2] - wall_velocity[w, 2],
-                    ri * spin[i, 0], ri * spin[i, 1], ri * spin[i, 2],
-                    velocity_pred[i, 0] - wall_velocity[w, 0],
-                    velocity_pred[i, 1] - wall_velocity[w, 1],
-                    velocity_pred[i, 2] - wall_velocity[w, 2],
-                    ri * spin_pred[i, 0], ri * spin_pred[i, 1], ri * spin_pred[i, 2], dt)
+                    velocity[i3] - wall_velocity[w, 0], velocity[i3 + 1] - wall_velocity[w, 1],
+                    velocity[i3 + 2] - wall_velocity[w, 2],
+                    ri * spin[i3], ri * spin[i3 + 1], ri * spin[i3 + 2],
+                    velocity_pred[i3] - wall_velocity[w, 0],
+                    velocity_pred[i3 + 1] - wall_velocity[w, 1],
+                    velocity_pred[i3 + 2] - wall_velocity[w, 2],
+                    ri * spin_pred[i3], ri * spin_pred[i3 + 1], ri * spin_pred[i3 + 2], dt)
                 if LEDGER:
                     l_nd += d_nd
                     l_td += d_td
@@ -343,9 +342,9 @@ def build_contact_pass(spec: ContactSpec):
                 fx = fn * nx + ftx
                 fy = fn * ny + fty
                 fz = fn * nz + ftz
-                force[i, 0] += fx
-                force[i, 1] += fy
-                force[i, 2] += fz
+                force[i3] += fx
+                force[i3 + 1] += fy
+                force[i3 + 2] += fz
                 wacc[w, W_FN] += fn * nx
                 wacc[w, W_FN + 1] += fn * ny
                 wacc[w, W_FN + 2] += fn * nz
@@ -358,9 +357,9 @@ def build_contact_pass(spec: ContactSpec):
                                            + nz * wall_normal[w, 2])
                 if PW_TANG:
                     qx, qy, qz = cross3(nx, ny, nz, ftx, fty, ftz)
-                    torque[i, 0] -= ri * qx
-                    torque[i, 1] -= ri * qy
-                    torque[i, 2] -= ri * qz
+                    torque[i3] -= ri * qx
+                    torque[i3 + 1] -= ri * qy
+                    torque[i3 + 2] -= ri * qz
                 if ROLLING:
                     roll[i] += table[mi, mw, P_MUR] * fn_el
                 if approach > max_app:

@@ -224,7 +224,7 @@ _add_share, _add_wall_share = share_adders()
 
 @njit(inline="always", **KERNEL)
 def _row_scratch(row_start, lo, hi):
-    """Scratch for the two sweeps of a row of particles [lo, hi): slot indices, centre
+    """Scratch for the two sweeps of a row of particles [lo, hi): slot indices (uint32), centre
     distances and their reciprocals, as long as the longest row. Allocated per chunk and step
     on purpose (three small allocations against a step of a millisecond or more): rows of a scratch preallocated
     with the Verlet list ran at 0.92 and 0.93 x this in two lockstep runs
@@ -233,4 +233,4 @@ def _row_scratch(row_start, lo, hi):
     for i in range(lo, hi):
         if row_start[i + 1] - row_start[i] > longest:
             longest = row_start[i + 1] - row_start[i]
-    return np.empty(longest, np.int64), np.empty(longest, np.float64), np.empty(longest, np.float64)
+    return np.empty(longest, np.uint32), np.empty(longest, np.float64), np.empty(longest, np.float64)

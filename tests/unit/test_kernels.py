@@ -101,3 +101,16 @@ def test_rolling_projection_never_reverses_spin():
     assert np.allclose(np.cross(nw, w), 0, atol=ROUND_OFF)
     nw = np.array(rolling_projection(*w, 1.0, inertia, dt)[:3])      # large torque: stops
     assert np.all(nw == 0.0)
+
+
+def test_index_range_guard_refuses_what_32_bit_indices_cannot_address():
+    # the kernels index particles as int32 and list slots as uint32: a scene beyond that is
+    # refused by name, never wrapped around
+    from dem_core.errors import SceneError
+    from dem_core.neighbors import MAX_PARTICLES, MAX_SLOTS, _check_index_range
+
+    _check_index_range(MAX_PARTICLES, MAX_SLOTS)
+    with pytest.raises(SceneError, match="pairs in a Verlet list"):
+        _check_index_range(1000, MAX_SLOTS + 1)
+    with pytest.raises(SceneError, match="2,147,483,648 particles"):
+        _check_index_range(MAX_PARTICLES + 1, 10)
