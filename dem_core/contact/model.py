@@ -41,8 +41,8 @@ def build_contact_pass(spec: ContactSpec):
     accumulating into its own force arrays, so the pass runs in parallel without races and a
     run is bitwise reproducible for a given number of chunks.
     """
-    pp_touching, pp_ended, pp_energy = _make_pair(spec, spec.tangential)
-    pw_touching, pw_ended, pw_energy = _make_pair(spec, spec.wall_tangential)
+    pp_touching, pp_ended, pp_energy = _make_pair(spec, spec.tangential, True)
+    pw_touching, pw_ended, pw_energy = _make_pair(spec, spec.wall_tangential, True)
     # share adders for the terms each table's law can make (bit for bit the same); a row's sums
     # hold its touching and its ended contacts' terms
     pp_share, pp_share_end, (pw_share, pw_wall_share), (pw_share_end, pw_wall_share_end) = contact_share_adders(spec)
@@ -65,12 +65,12 @@ def build_contact_pass(spec: ContactSpec):
         material = P.material
         row_start = C.row_start
         pair_j = C.pair_j
-        hist = C.hist
+        hist = C.hist.reshape(-1)
         touch = C.touch
         rec = C.rec
         wpair_i = WP.wpair_i
         wpair_w = WP.wpair_w
-        whist = WP.hist
+        whist = WP.hist.reshape(-1)
         wtouch = WP.touch
         wrec = WP.rec
         wall_center, wall_axis1, wall_axis2, wall_normal = W.center, W.axis1, W.axis2, W.normal

@@ -28,7 +28,7 @@ def _displacement(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, dt):
 
 
 @lru_cache(maxsize=None)
-def _make_pair(spec: ContactSpec, tangential: str):
+def _make_pair(spec: ContactSpec, tangential: str, flat: bool = False):
     """One contact slot, the same for sphere-sphere and sphere-wall contacts.
 
     A slot is one row of a pair table: its history row ``h[p]`` and the kinematics of its two
@@ -38,7 +38,9 @@ def _make_pair(spec: ContactSpec, tangential: str):
     relative to j by (dv - arm x n) dt over the step, with n the unit normal from j to i.
     ``touching`` applies the law ``tangential`` (with the spec's damping and ledger) to a slot
     in contact; ``ended`` books the last half step of a contact that has just separated and
-    clears its row. Returns (touching, ended).
+    clears its row. ``flat``: the history comes as a flat view of the (slots, width) table
+    (slot p's column k at p * width + k; the CPU pass, 1.5 % faster), not as the table itself
+    (the CUDA kernels). Returns (touching, ended).
     """
     law, law_increments = _make_interaction(tangential, spec.damping, spec.tangential_damping,
                                             spec.dashpot_in_cap)
@@ -57,11 +59,20 @@ def _make_pair(spec: ContactSpec, tangential: str):
     HAS_SL = "previous_sliding" in lay
     WIDTH = spec.history_width
 
+    if flat:
+        @njit(inline="always", **KERNEL)
+        def at(p, col):
+            return p * WIDTH + col
+    else:
+        @njit(inline="always", **KERNEL)
+        def at(p, col):
+            return (p, col)
+
     @njit(inline="always", **KERNEL)
     def spring(h, p):
         """The slot's tangential spring force of the previous step [N] (zero without history)."""
         if HIST:
-            return h[p, H_FT], h[p, H_FT + 1], h[p, H_FT + 2]
+            return h[at(p, H_FT)], h[at(p, H_FT + 1)], h[at(p, H_FT + 2)]
         return 0.0, 0.0, 0.0
 
     @njit(inline="always", **KERNEL)
@@ -69,33 +80,33 @@ def _make_pair(spec: ContactSpec, tangential: str):
         """The previous step's normal and applied forces of a slot (zero for absent slots)."""
         pnx = pny = pnz = pfdn = pfdx = pfdy = pfdz = psl = 0.0
         if HAS_N:
-            pnx = h[p, H_N]
-            pny = h[p, H_N + 1]
-            pnz = h[p, H_N + 2]
+            pnx = h[at(p, H_N)]
+            pny = h[at(p, H_N + 1)]
+            pnz = h[at(p, H_N + 2)]
         if HAS_FDN:
-            pfdn = h[p, H_FDN]
+            pfdn = h[at(p, H_FDN)]
         if HAS_FD:
-            pfdx = h[p, H_FD]
-            pfdy = h[p, H_FD + 1]
-            pfdz = h[p, H_FD + 2]
+            pfdx = h[at(p, H_FD)]
+            pfdy = h[at(p, H_FD + 1)]
+            pfdz = h[at(p, H_FD + 2)]
         if HAS_SL:
-            psl = h[p, H_SL]
+            psl = h[at(p, H_SL)]
         return pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl
 
     @njit(inline="always", **KERNEL)
     def store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, share):
         if HAS_N:
-            h[p, H_N] = nx
-            h[p, H_N + 1] = ny
-            h[p, H_N + 2] = nz
+            h[at(p, H_N)] = nx
+            h[at(p, H_N + 1)] = ny
+            h[at(p, H_N + 2)] = nz
         if HAS_FDN:
-            h[p, H_FDN] = fdn
+            h[at(p, H_FDN)] = fdn
         if HAS_FD:
-            h[p, H_FD] = fdx
-            h[p, H_FD + 1] = fdy
-            h[p, H_FD + 2] = fdz
+            h[at(p, H_FD)] = fdx
+            h[at(p, H_FD + 1)] = fdy
+            h[at(p, H_FD + 2)] = fdz
         if HAS_SL:
-            h[p, H_SL] = share
+            h[at(p, H_SL)] = share
 
     @njit(inline="always", **KERNEL)
     def touching(h, p, nx, ny, nz, overlap, r_eff, m_eff, e_eff, g_eff, mu, dn, dtf,
@@ -125,11 +136,11 @@ def _make_pair(spec: ContactSpec, tangential: str):
                 nx, ny, nz, fdn, fdx, fdy, fdz, share, nsx, nsy, nsz, dsx, dsy, dsz, slip_work)
             store(h, p, nx, ny, nz, fdn, fdx, fdy, fdz, share)
             if HIST:
-                h[p, H_ET] += d_se
+                h[at(p, H_ET)] += d_se
         if HIST:
-            h[p, H_FT] = nsx
-            h[p, H_FT + 1] = nsy
-            h[p, H_FT + 2] = nsz
+            h[at(p, H_FT)] = nsx
+            h[at(p, H_FT + 1)] = nsy
+            h[at(p, H_FT + 2)] = nsz
         return fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr
 
     @njit(inline="always", **KERNEL)
@@ -142,20 +153,20 @@ def _make_pair(spec: ContactSpec, tangential: str):
             pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl = previous(h, p)
             dox, doy, doz = _displacement(dvx, dvy, dvz, wx, wy, wz, pnx, pny, pnz, dt)
             psx, psy, psz = spring(h, p)
-            e_old = h[p, H_ET] if HIST else 0.0
+            e_old = h[at(p, H_ET)] if HIST else 0.0
             d_nd, d_td, d_fr, d_se = law_increments(
                 pnx, pny, pnz, pfdn, pfdx, pfdy, pfdz, psl, psx, psy, psz, dox, doy, doz,
                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             released = e_old + d_se
         for k in range(WIDTH):
-            h[p, k] = 0.0
+            h[at(p, k)] = 0.0
         return d_nd, d_td, d_fr, released
 
     @njit(inline="always", **KERNEL)
     def stored_energy(h, p):
         """The slot's tangential spring energy [J] (zero without history or ledger)."""
         if HIST and LEDGER:
-            return h[p, H_ET]
+            return h[at(p, H_ET)]
         return 0.0
 
     return touching, ended, stored_energy
