@@ -21,7 +21,7 @@ from .columns import (D_APPROACH, D_I, D_J, D_MAX_OVERLAP, L_FRICTION,
                       P_DT, P_E, P_G, P_MU, P_MUR, R_OVERLAP, S_CONTACTS,
                       S_ELASTIC_NORMAL, S_ELASTIC_TANGENTIAL, S_MAX_OVERLAP, S_SLIDING,
                       S_WALL_CONTACTS, TANGENTIAL_MODELS, W_DISS, W_FEL, W_FN, W_FT, W_K, W_NC)  # noqa: F401 - the pass's columns, imported from here
-from .pair import _make_pair, _record, _row_scratch, contact_share_adders
+from .pair import _make_pair, _record, _relative_motion, _row_scratch, contact_share_adders
 from .spec import ContactSpec
 from .geometry import wall_overlap
 from .normal import hertz_energy, hertz_tangent_stiffness
@@ -178,14 +178,10 @@ def build_contact_pass(spec: ContactSpec):
                         if TRACK:
                             if touch[p]:
                                 if LEDGER:
+                                    dvx, dvy, dvz, awx, awy, awz = _relative_motion(
+                                        velocity, spin, i3, j3, ri, rj)
                                     d_nd, d_td, d_fr, released = pp_ended(
-                                        hist, p,
-                                        velocity[i3] - velocity[j3],
-                                        velocity[i3 + 1] - velocity[j3 + 1],
-                                        velocity[i3 + 2] - velocity[j3 + 2],
-                                        ri * spin[i3] + rj * spin[j3],
-                                        ri * spin[i3 + 1] + rj * spin[j3 + 1],
-                                        ri * spin[i3 + 2] + rj * spin[j3 + 2], dt)
+                                        hist, p, dvx, dvy, dvz, awx, awy, awz, dt)
                                     l_nd += d_nd
                                     l_td += d_td
                                     l_fr += d_fr
@@ -208,20 +204,14 @@ def build_contact_pass(spec: ContactSpec):
                     nz = dz * inv
                     mj = np.uint32(material[j])
                     r_eff = ri * rj / sum_r
+                    dvx, dvy, dvz, awx, awy, awz = _relative_motion(velocity, spin, i3, j3, ri, rj)
+                    pvx, pvy, pvz, pwx, pwy, pwz = _relative_motion(velocity_pred, spin_pred, i3,
+                                                                    j3, ri, rj)
                     (fn, ftx, fty, ftz, fn_el, sliding, approach, d_nd, d_td, d_fr) = pp_touching(
                         hist, p, nx, ny, nz, overlap, r_eff, mass[i] * mass[j] / (mass[i] + mass[j]),
                         table[mi, mj, P_E], table[mi, mj, P_G], table[mi, mj, P_MU],
                         table[mi, mj, P_DN], table[mi, mj, P_DT],
-                        velocity[i3] - velocity[j3], velocity[i3 + 1] - velocity[j3 + 1],
-                        velocity[i3 + 2] - velocity[j3 + 2],
-                        ri * spin[i3] + rj * spin[j3], ri * spin[i3 + 1] + rj * spin[j3 + 1],
-                        ri * spin[i3 + 2] + rj * spin[j3 + 2],
-                        velocity_pred[i3] - velocity_pred[j3],
-                        velocity_pred[i3 + 1] - velocity_pred[j3 + 1],
-                        velocity_pred[i3 + 2] - velocity_pred[j3 + 2],
-                        ri * spin_pred[i3] + rj * spin_pred[j3],
-                        ri * spin_pred[i3 + 1] + rj * spin_pred[j3 + 1],
-                        ri * spin_pred[i3 + 2] + rj * spin_pred[j3 + 2], dt)
+                        dvx, dvy, dvz, awx, awy, awz, pvx, pvy, pvz, pwx, pwy, pwz, dt)
                     if LEDGER:
                         l_nd += d_nd
                         l_td += d_td

@@ -27,6 +27,15 @@ def _displacement(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, dt):
     return (dvx - ax) * dt, (dvy - ay) * dt, (dvz - az) * dt
 
 
+@njit(inline="always", **KERNEL)
+def _relative_motion(velocity, spin, i3, j3, ri, rj):
+    """A pair's relative velocity at the centres v_i - v_j [m/s] and its arm spin
+    R_i w_i + R_j w_j [m/s] (``_make_pair``), from flat (n, 3) views indexed 3 i + k."""
+    return (velocity[i3] - velocity[j3], velocity[i3 + 1] - velocity[j3 + 1],
+            velocity[i3 + 2] - velocity[j3 + 2], ri * spin[i3] + rj * spin[j3],
+            ri * spin[i3 + 1] + rj * spin[j3 + 1], ri * spin[i3 + 2] + rj * spin[j3 + 2])
+
+
 @lru_cache(maxsize=None)
 def _make_pair(spec: ContactSpec, tangential: str, flat: bool = False):
     """One contact slot, the same for sphere-sphere and sphere-wall contacts.
