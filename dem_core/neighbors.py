@@ -243,11 +243,14 @@ MAX_SLOTS = 2 ** 32 - 1
 def _check_index_range(n_particles, n_slots):
     """Refuse a scene the 32-bit indices of the kernels cannot address (instead of a silent
     wraparound)."""
-    if n_particles > MAX_PARTICLES or n_slots > MAX_SLOTS:
-        from .errors import SceneError
-        raise SceneError(f"{n_particles:,} particles and {n_slots:,} pairs in a Verlet list: the "
-                         f"kernels index at most {MAX_PARTICLES:,} particles and {MAX_SLOTS:,} "
-                         "pairs (32-bit indices); split the scene or shrink the skin")
+    from .errors import SceneError
+    if n_particles > MAX_PARTICLES:
+        raise SceneError(f"{n_particles:,} particles: the kernels index at most "
+                         f"{MAX_PARTICLES:,} (32-bit indices); split the scene")
+    if n_slots > MAX_SLOTS:
+        raise SceneError(f"{n_slots:,} pairs in a Verlet list of {n_particles:,} particles: the "
+                         f"kernels index at most {MAX_SLOTS:,} (32-bit indices); shrink the "
+                         "skin or split the scene")
 
 
 def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
@@ -259,6 +262,7 @@ def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
     from .state import Pairs, WallPairs
 
     n = P.position.shape[0]
+    _check_index_range(n, 0)            # before anything is renumbered
     if K.dissipation.shape[0] > 1:
         K.dissipation[0] += K.dissipation[1:].sum(axis=0)
         K.dissipation[1:] = 0.0
@@ -275,7 +279,7 @@ def rebuild_lists(P, C, WP, W, K, skin, spec) -> tuple:
     row_start = np.zeros(n + 1, np.int64)
     np.cumsum(row_count, out=row_start[1:])
     m = int(row_start[-1])
-    _check_index_range(n, m)
+    _check_index_range(n, m)            # the list's slots
     hw = spec.history_width
     cap = max(m, 1)
     pair_j = np.empty(cap, np.int32)

@@ -49,7 +49,7 @@ def _make_pair(spec: ContactSpec, tangential: str, flat: bool = False):
     in contact; ``ended`` books the last half step of a contact that has just separated and
     clears its row. ``flat``: the history comes as a flat view of the (slots, width) table
     (slot p's column k at p * width + k; the CPU pass, 1.5 % faster), not as the table itself
-    (the CUDA kernels). Returns (touching, ended).
+    (the CUDA kernels). Returns (touching, ended, stored_energy).
     """
     law, law_increments = _make_interaction(tangential, spec.damping, spec.tangential_damping,
                                             spec.dashpot_in_cap)

@@ -112,5 +112,5 @@ def test_index_range_guard_refuses_what_32_bit_indices_cannot_address():
     _check_index_range(MAX_PARTICLES, MAX_SLOTS)
     with pytest.raises(SceneError, match="pairs in a Verlet list"):
         _check_index_range(1000, MAX_SLOTS + 1)
-    with pytest.raises(SceneError, match="2,147,483,648 particles"):
+    with pytest.raises(SceneError, match="2,147,483,648 particles: the kernels index at most"):
         _check_index_range(MAX_PARTICLES + 1, 10)
